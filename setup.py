@@ -1,0 +1,33 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'mc_ros'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='mc_ros maintainers',
+    maintainer_email='mc_ros@example.com',
+    description='Monte Carlo simulation and stability analysis with a thin ROS 2 node.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'sim_node = mc_ros.node:main',
+            'mc_stability = mc_ros.stability:main',
+            'mc_phase_diagram = mc_ros.phase_diagram:main',
+            'mc_simulate = mc_ros.simulate:main',
+            'mc_analyze = mc_ros.analyze:main',
+            'mc_replay = mc_ros.replay:main',
+        ],
+    },
+)
