@@ -19,7 +19,6 @@ setup(
     maintainer_email='mc_ros@example.com',
     description='Monte Carlo simulation and stability analysis with a thin ROS 2 node.',
     license='Apache-2.0',
-    tests_require=['pytest'],
     entry_points={
         'console_scripts': [
             'sim_node = mc_ros.node:main',

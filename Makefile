@@ -1,0 +1,49 @@
+# mc_ros developer entry points.  See README.md.
+#
+#   make venv   create .venv (python3 -m venv) with requirements.txt + this package (editable)
+#   make run    run the main job ($(RUN_CMD)) on its built-in defaults
+#   make test   run the test suite
+#
+# The venv is rebuilt only when requirements.txt / setup.py / setup.cfg change
+# (stamp file .venv/.mc_ros.stamp), so every target is fast once it exists.
+
+PYTHON  ?= python3
+VENV    := .venv
+VPY     := $(VENV)/bin/python
+STAMP   := $(VENV)/.mc_ros.stamp
+PIP     := $(VPY) -m pip --disable-pip-version-check
+
+# The main job.  One-line change when the node becomes the default: $(VENV)/bin/sim_node
+RUN_CMD ?= $(VENV)/bin/mc_stability
+ARGS    ?=
+
+# Loopback only: never let DDS discovery leave this machine.
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+
+.PHONY: all venv run test clean distclean
+
+all: test
+
+venv: $(STAMP)
+
+$(STAMP): requirements.txt setup.py setup.cfg package.xml
+	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
+	$(PIP) install -q -r requirements.txt
+	# --use-pep517: PEP 660 editable install, console scripts land in .venv/bin
+	# (a legacy `setup.py develop` would honour setup.cfg and put them in .venv/lib/mc_ros).
+	# Editable installs copy no data_files: code finds config/ presets in the source tree.
+	$(PIP) install -q --no-deps --use-pep517 -e .
+	touch $@
+
+run: $(STAMP)
+	$(RUN_CMD) $(ARGS)
+
+test: $(STAMP)
+	$(VPY) -m pytest -q test
+
+# colcon build products
+clean:
+	rm -rf build install log .pytest_cache
+
+distclean: clean
+	rm -rf $(VENV) .hypothesis *.egg-info

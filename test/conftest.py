@@ -1,0 +1,118 @@
+"""Test-session ROS 2 isolation for mc_ros.
+
+Imported by pytest before any test module, so everything below is in the
+process environment before anything calls ``rclpy.init()`` and is inherited by
+every child process a test starts:
+
+* ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``: DDS discovery never leaves
+  loopback.
+* ``ROS_DOMAIN_ID``: a fresh random id in 0..101 for each pytest session, so
+  concurrent test runs on one machine never see each other's nodes.
+* ``FASTDDS_DEFAULT_PROFILES_FILE`` / ``FASTRTPS_DEFAULT_PROFILES_FILE``:
+  ``test/fastdds_fast_discovery.xml`` (short lease: a stopped or killed peer
+  leaves the graph in ~2 s instead of ~20 s; more initial announcements).
+
+Child processes: start them with ``sys.executable`` (the venv's python; the
+ROS wheels' bootstrapper has already set LD_LIBRARY_PATH in this environment)
+and ``env=ros_env``.  Stop them with SIGINT and wait; the ``ros_procs``
+fixture does that for you and escalates only if a child hangs.  Never
+SIGKILL a ROS process unless you must: it leaves /dev/shm/fastrtps_* behind.
+"""
+
+import os
+import random
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+TEST_DIR = Path(__file__).resolve().parent
+REPO_ROOT = TEST_DIR.parent
+FASTDDS_PROFILE = TEST_DIR / 'fastdds_fast_discovery.xml'
+
+# 0..101 keeps every RTPS port (7400 + 250 * domain + ...) below the Linux
+# ephemeral port range.
+ROS_DOMAIN_ID = random.SystemRandom().randint(0, 101)
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ['ROS_DOMAIN_ID'] = str(ROS_DOMAIN_ID)
+os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] = str(FASTDDS_PROFILE)
+os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(FASTDDS_PROFILE)
+# Deprecated in Jazzy and conflicting with the range above if a parent set it.
+os.environ.pop('ROS_LOCALHOST_ONLY', None)
+
+
+def pytest_report_header(config):
+    return (f'ROS_DOMAIN_ID={ROS_DOMAIN_ID} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST '
+            f'fastdds profile={FASTDDS_PROFILE.name}')
+
+
+def _prepend_path(value, entry):
+    parts = [p for p in (value or '').split(os.pathsep) if p and p != entry]
+    return os.pathsep.join([entry] + parts)
+
+
+@pytest.fixture
+def ros_env():
+    """Environment dict for ROS child processes (a fresh copy per test).
+
+    A copy of ``os.environ`` (so it carries the session's domain id,
+    LOCALHOST range and Fast DDS profile) with ``sys.prefix`` on
+    ``AMENT_PREFIX_PATH``: the venv's ``share/ament_index`` is where the ROS
+    wheels register their packages.  Tests may add more prefixes (e.g. a colcon
+    install dir) in front.
+    """
+    env = dict(os.environ)
+    env['AMENT_PREFIX_PATH'] = _prepend_path(env.get('AMENT_PREFIX_PATH'), sys.prefix)
+    return env
+
+
+def stop_process(proc, timeout=10.0):
+    """Stop a child the way ROS expects: SIGINT, wait; escalate only if it hangs."""
+    if proc.poll() is not None:
+        return proc.returncode
+    for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
+        try:
+            proc.send_signal(sig)
+        except ProcessLookupError:
+            break
+        try:
+            return proc.wait(timeout=wait)
+        except subprocess.TimeoutExpired:
+            continue
+    return proc.wait()
+
+
+@pytest.fixture
+def ros_procs(ros_env):
+    """Start child processes that are always stopped cleanly at teardown.
+
+    ``proc = ros_procs(['-m', 'mc_ros.something', ...])`` or
+    ``ros_procs([path_to_script_py, ...])`` runs ``sys.executable`` with those
+    arguments; an argv whose first item is an absolute path to an executable
+    that is not a ``.py`` file (e.g. an installed console script) runs as is.
+    Keyword arguments go to ``subprocess.Popen`` (default ``env=ros_env``,
+    text mode).
+    """
+    procs = []
+
+    def spawn(args, **kwargs):
+        argv = list(args)
+        direct = (argv and os.path.isabs(argv[0]) and not argv[0].endswith('.py')
+                  and os.access(argv[0], os.X_OK))
+        if not direct:
+            argv = [sys.executable] + argv
+        kwargs.setdefault('env', ros_env)
+        kwargs.setdefault('text', True)
+        proc = subprocess.Popen(argv, **kwargs)
+        procs.append(proc)
+        return proc
+
+    yield spawn
+    for proc in reversed(procs):
+        stop_process(proc)
+        for stream in (proc.stdout, proc.stderr, proc.stdin):
+            if stream is not None:
+                stream.close()
