@@ -26,12 +26,15 @@ all: test
 
 venv: $(STAMP)
 
+# The package goes in editable (`pip install -e .`): edits under mc_ros/ take
+# effect without reinstalling.  --use-pep517 makes it a PEP 660 editable
+# install, whose console scripts land in .venv/bin (a legacy `setup.py develop`
+# would honour setup.cfg and put them in .venv/lib/mc_ros).  An editable
+# install copies no data_files: nothing lands in .venv/share/mc_ros, so code
+# finds the config/ presets in the source tree (see README.md).
 $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	test -x $(VPY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q -r requirements.txt
-	# --use-pep517: PEP 660 editable install, console scripts land in .venv/bin
-	# (a legacy `setup.py develop` would honour setup.cfg and put them in .venv/lib/mc_ros).
-	# Editable installs copy no data_files: code finds config/ presets in the source tree.
 	$(PIP) install -q --no-deps --use-pep517 -e .
 	touch $@
 
