@@ -39,10 +39,10 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	touch $@
 
 run: $(STAMP)
-	$(RUN_CMD) $(ARGS)
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(RUN_CMD) $(ARGS)
 
 test: $(STAMP)
-	$(VPY) -m pytest -q test
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(VPY) -m pytest -q test
 
 # colcon build products
 clean:
