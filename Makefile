@@ -4,7 +4,7 @@
 #   make run    run the main job ($(RUN_CMD)) on its built-in defaults
 #   make test   run the test suite
 #
-# The venv is rebuilt only when requirements.txt / setup.py / setup.cfg change
+# The venv is rebuilt only when requirements.txt, setup.py, setup.cfg or package.xml change
 # (stamp file .venv/.mc_ros.stamp), so every target is fast once it exists.
 
 PYTHON  ?= python3
