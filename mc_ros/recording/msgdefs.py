@@ -166,17 +166,20 @@ def qos_profile_dict(depth: int = 10, reliability: str = "reliable", durability:
 
 def qos_from_rclpy(profile: Any) -> dict[str, Any]:
     """Convert an ``rclpy.qos.QoSProfile`` to :func:`qos_profile_dict` form (rclpy optional)."""
-    def name(policy: Any) -> str:
+    def name(policy: Any, default: str) -> str:
         text = getattr(policy, "name", str(policy)).lower()
+        if text in ("system_default", "best_available", "unknown"):
+            return default  # what a Fast DDS publisher then offers
         return {"reliable": "reliable", "best_effort": "best_effort", "volatile": "volatile",
                 "transient_local": "transient_local", "keep_last": "keep_last",
                 "keep_all": "keep_all", "automatic": "automatic",
                 "manual_by_topic": "manual_by_topic"}.get(text, text)
 
     return qos_profile_dict(
-        depth=profile.depth, reliability=name(profile.reliability),
-        durability=name(profile.durability), history=name(profile.history),
-        liveliness=name(profile.liveliness), deadline=profile.deadline,
+        depth=profile.depth, reliability=name(profile.reliability, "reliable"),
+        durability=name(profile.durability, "volatile"),
+        history=name(profile.history, "keep_last"),
+        liveliness=name(profile.liveliness, "automatic"), deadline=profile.deadline,
         lifespan=profile.lifespan, liveliness_lease_duration=profile.liveliness_lease_duration,
         avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions,
     )
