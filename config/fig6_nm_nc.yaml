@@ -1,0 +1,20 @@
+# Fig. 6: N_m-N_c plane at fixed v_u~ = 1 (v_u = v0 = 0.617372 um/s). N_m, N_c here: Table 1 / default.
+/**:
+  ros__parameters:
+    N_m: 100
+    N_c: 4
+    v_u: 6.173717e-07
+    v_b: 2.256000e-07
+    omega_a: 4.000000e+01
+    omega_d0: 3.500000e+02
+    k_on: 1.000000e+00
+    k_off: 1.000000e-01
+    f_s: 4.960000e-12
+    f_d: 2.400000e-12
+    F_b: 6.250000e-12
+    kappa_m: 3.000000e-04
+    kappa_c: 3.144000e-05
+    Gamma: 3.787900e-06
+    kBT: 4.125000e-21
+    sigma: 5.500000e-09
+    k_s: 1.000000e-03

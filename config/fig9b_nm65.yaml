@@ -1,0 +1,21 @@
+# Fig. 9b: N_m = 65 with varying bare detachment rate omega_d0 (here Table 1's 350 /s);
+# frequencies rise with v_u within 0-4 Hz. N_c = 10 as in Fig. 9a.
+/**:
+  ros__parameters:
+    N_m: 65
+    N_c: 10
+    v_u: 1.000000e-06
+    v_b: 2.256000e-07
+    omega_a: 4.000000e+01
+    omega_d0: 3.500000e+02
+    k_on: 1.000000e+00
+    k_off: 1.000000e-01
+    f_s: 4.960000e-12
+    f_d: 2.400000e-12
+    F_b: 6.250000e-12
+    kappa_m: 3.000000e-04
+    kappa_c: 3.144000e-05
+    Gamma: 3.787900e-06
+    kBT: 4.125000e-21
+    sigma: 5.500000e-09
+    k_s: 1.000000e-03
