@@ -62,6 +62,9 @@ DEFAULT_STOCHASTIC_PRESET: str | None = "stochastic_cycles"
 MODELS = ("stochastic", "meanfield")
 #: Highest tick rate [Hz]: samples are published in batches, never with a timer per sample.
 MAX_TICK_RATE = 100.0
+#: Default tick rate per model [Hz]: the ODE solver's cost is mostly per call, so the mean-field
+#: model publishes in fewer, larger batches.
+DEFAULT_TICK_RATE = {"stochastic": MAX_TICK_RATE, "meanfield": 25.0}
 #: Node-level cap on N_m and N_c (the kernel's cost grows with them; beyond this a real-time
 #: node makes no sense).
 MAX_COUNT = 100_000
@@ -85,6 +88,10 @@ def _node_settings_spec() -> dict[str, dict[str, Any]]:
                              description="samples per second of simulated time [Hz]; sample "
                                          "period = 1 / publish_rate",
                              fp_range=(1.0, 10000.0), read_only=True),
+        "tick_rate": dict(type=ParameterType.PARAMETER_DOUBLE, default=MAX_TICK_RATE,
+                          description="publishing ticks per second of wall time [Hz]; each "
+                                      "tick publishes the samples due as one batch",
+                          fp_range=(1.0, MAX_TICK_RATE), read_only=True),
         "real_time_factor": dict(type=ParameterType.PARAMETER_DOUBLE, default=1.0,
                                  description="simulated seconds per wall second [1] "
                                              "(> 1: faster than real time)",
@@ -120,8 +127,9 @@ class SimNode(Node):
         if model not in MODELS:
             raise ParameterError(f"model = {model!r}: expected one of {', '.join(MODELS)}")
         defaults = self._model_defaults(model)
-        for name in ("seed", "publish_rate", "real_time_factor", "frame_id", "record",
-                     "record_dir"):
+        settings["tick_rate"]["default"] = DEFAULT_TICK_RATE[model]
+        for name in ("seed", "publish_rate", "tick_rate", "real_time_factor", "frame_id",
+                     "record", "record_dir"):
             self._declare(name, settings[name])
         for name, spec in PARAM_SPECS.items():
             unit = spec.unit if spec.unit != "1" else "count"
@@ -197,7 +205,8 @@ class SimNode(Node):
         self._last_overruns = 0
         self._tick_jitter: list[float] = []
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._tick_period = 1.0 / min(MAX_TICK_RATE, self._rate)
+        tick_rate = float(self.get_parameter("tick_rate").value)
+        self._tick_period = 1.0 / min(tick_rate, self._rate)
         self._t0 = self.get_clock().now().nanoseconds
         self._stamps = stamp_function(self._t0, self._rate)
         self._pacer = Pacer(self._rate, self._factor)
@@ -232,7 +241,7 @@ class SimNode(Node):
         if not isinstance(overrides, dict):
             return
         doubles = {n for n, s in PARAM_SPECS.items() if not s.count}
-        doubles |= {"publish_rate", "real_time_factor"}
+        doubles |= {"publish_rate", "real_time_factor", "tick_rate"}
         for name in list(overrides):
             p = overrides[name]
             if name in doubles and p.type_ == Parameter.Type.INTEGER:
@@ -515,7 +524,7 @@ class SimNode(Node):
             node=self.get_fully_qualified_name(), first_sample=self._k + 1,
             simulated_time_s=getattr(self._sim, "t", None))
         try:
-            bag = BagWriter(path, metadata=meta)
+            bag = BagWriter(path, metadata=meta, auto_flush=False)  # poll() after each tick
             self._bag = bag
             self._bag_ids = {}
             qos = [qos_from_rclpy(self._stream_qos)]
@@ -670,8 +679,8 @@ _HELP = """usage: sim_node [--ros-args -p NAME:=VALUE ... --params-file FILE -r 
 The mc_ros real-time simulation node. Topics (relative): n_m, n_c, x_c, y,
 substrate_displacement (std_msgs/Float64), traction (geometry_msgs/WrenchStamped),
 /diagnostics; services ~/reset (std_srvs/Trigger), ~/pause (std_srvs/SetBool).
-Parameters (SI units): model, seed, publish_rate, real_time_factor, frame_id, record,
-record_dir and the model parameters {names}. See docs/node.md.
+Parameters (SI units): model, seed, publish_rate, tick_rate, real_time_factor, frame_id,
+record, record_dir and the model parameters {names}. See docs/node.md.
 """
 
 

@@ -118,6 +118,8 @@ class BagWriter:
     ``compression``: chunk compression ``zstd`` (default), ``lz4`` or ``none``.
     ``flush_interval``: close the open chunk and flush at least this often [s of wall time].
     ``metadata``: the ``mc_ros`` record (see :func:`mc_ros_metadata`), written at the start.
+    ``auto_flush``: check the flush interval in every write; with False only :meth:`poll` and
+    :meth:`flush` flush (so a streaming caller can flush between whole batches).
     Errors raise :class:`RecordingError` with a one-line message; after one, the writer is
     broken and further writes raise again (``close`` never raises for an earlier error twice).
     """
@@ -125,7 +127,7 @@ class BagWriter:
     def __init__(self, path: str | os.PathLike, *, compression: str = "zstd",
                  chunk_size: int = 1 << 20, flush_interval: float = 1.0,
                  metadata: Mapping[str, str] | None = None, ros_distro: str = "jazzy",
-                 fsync_on_close: bool = True):
+                 fsync_on_close: bool = True, auto_flush: bool = True):
         self.path = Path(path)
         if compression not in _COMPRESSION:
             raise RecordingError(
@@ -133,6 +135,7 @@ class BagWriter:
         if not flush_interval > 0:
             raise RecordingError(f"flush_interval = {flush_interval!r}: must be > 0 s")
         self.flush_interval = float(flush_interval)
+        self.auto_flush = bool(auto_flush)
         self.ros_distro = ros_distro
         self._fsync_on_close = fsync_on_close
         self._topics: dict[str, _Topic] = {}
@@ -239,7 +242,7 @@ class BagWriter:
             self._t_min = log_time
         if self._t_max is None or log_time > self._t_max:
             self._t_max = log_time
-        if time.monotonic() >= self._next_flush:
+        if self.auto_flush and time.monotonic() >= self._next_flush:
             self.flush()
 
     def write_many(self, topic: str | int, datas: Iterable[bytes],
@@ -270,7 +273,7 @@ class BagWriter:
             if lo is not None:
                 self._t_min = lo if self._t_min is None else min(self._t_min, lo)
                 self._t_max = hi if self._t_max is None else max(self._t_max, hi)
-        if time.monotonic() >= self._next_flush:
+        if self.auto_flush and time.monotonic() >= self._next_flush:
             self.flush()
 
     def add_metadata(self, name: str, data: Mapping[str, Any]) -> None:
