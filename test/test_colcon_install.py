@@ -13,6 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 
 from conftest import REPO_ROOT
@@ -34,7 +35,10 @@ def _colcon():
     return colcon
 
 
-def test_colcon_build_and_ros2_run_lookup(tmp_path, ros_env, monkeypatch):
+@pytest.fixture(scope='module')
+def colcon_install(tmp_path_factory):
+    """One colcon build per test session (module): the install base of a temp workspace."""
+    tmp_path = tmp_path_factory.mktemp('colcon_ws')
     src = tmp_path / 'src' / 'mc_ros'
     src.mkdir(parents=True)
     ignore = shutil.ignore_patterns('__pycache__', '*.egg-info', '*.pyc', '*.nbi', '*.nbc')
@@ -45,7 +49,7 @@ def test_colcon_build_and_ros2_run_lookup(tmp_path, ros_env, monkeypatch):
         elif path.exists():
             shutil.copy2(path, src / name)
 
-    build_env = dict(ros_env, COLCON_HOME=str(tmp_path / 'colcon_home'))
+    build_env = dict(os.environ, COLCON_HOME=str(tmp_path / 'colcon_home'))
     build_env.pop('AMENT_PREFIX_PATH', None)  # not needed to build; avoids an underlay warning
     install = tmp_path / 'install'
     build = subprocess.run(
@@ -56,12 +60,22 @@ def test_colcon_build_and_ros2_run_lookup(tmp_path, ros_env, monkeypatch):
          '--event-handlers', 'console_direct-'],
         cwd=tmp_path, env=build_env, capture_output=True, text=True, timeout=120)
     assert build.returncode == 0, build.stdout + build.stderr
+    return install
 
-    prefix = install / 'mc_ros'
+
+def _run_env(ros_env, prefix):
+    """What `source install/setup.bash` sets for this package: AMENT_PREFIX_PATH, PYTHONPATH."""
     run_env = dict(ros_env)
     _prepend(run_env, 'AMENT_PREFIX_PATH', prefix)
     py = f'python{sys.version_info.major}.{sys.version_info.minor}'
     _prepend(run_env, 'PYTHONPATH', prefix / 'lib' / py / 'site-packages')
+    return run_env
+
+
+def test_colcon_build_and_ros2_run_lookup(colcon_install, tmp_path, ros_env, monkeypatch):
+    install = colcon_install
+    prefix = install / 'mc_ros'
+    run_env = _run_env(ros_env, prefix)
 
     # The lookup `ros2 run` performs.
     monkeypatch.setenv('AMENT_PREFIX_PATH', run_env['AMENT_PREFIX_PATH'])
@@ -93,3 +107,26 @@ def test_colcon_build_and_ros2_run_lookup(tmp_path, ros_env, monkeypatch):
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stdout + result.stderr
     assert 'usage' in result.stdout.lower(), result.stdout
+
+
+def test_colcon_sim_node_runs_and_publishes(colcon_install, tmp_path, ros_env, monkeypatch):
+    """`ros2 run mc_ros sim_node`: found through the ament index, it runs and publishes."""
+    pytest.importorskip('mc_ros.simulator')
+    from sim_node_harness import NodeProcess, Probe
+    from std_msgs.msg import Float64
+
+    prefix = colcon_install / 'mc_ros'
+    run_env = _run_env(ros_env, prefix)
+    monkeypatch.setenv('AMENT_PREFIX_PATH', run_env['AMENT_PREFIX_PATH'])
+    exe = Path(get_package_prefix('mc_ros')) / 'lib' / 'mc_ros' / 'sim_node'
+    assert exe.is_file() and os.access(exe, os.X_OK), exe
+    node = NodeProcess(run_env, ['-p', 'publish_rate:=100.0'], argv=[str(exe)], cwd=tmp_path)
+    probe = Probe('mc_ros_colcon_probe')
+    try:
+        probe.subscribe('/x_c', Float64)
+        probe.spin_until(lambda: probe.count('/x_c') >= 20, 30, '/x_c from the installed node')
+        assert node.proc.poll() is None
+    finally:
+        probe.close()
+        assert node.stop() == 0, node.output()
+    assert 'stochastic model at 100 Hz' in node.output()
