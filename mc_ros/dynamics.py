@@ -99,8 +99,7 @@ def integrate(p: Params, t_end: float, state0: np.ndarray | None = None, *,
     T = t_end / d.tau
     x_big = runaway_factor * max(_x_scale(p), abs(s0[0]), 1.0)
 
-    def f(_t, s):
-        return model.rhs(s, d, law)
+    f = _fast_rhs(d, law)
 
     # Runaway: |x_c| far beyond its natural scale, or a clutch load of 30 F_b (every bond
     # ruptures within e^-30 tau); beyond that the ODE is only stiffness, no new physics.
@@ -131,6 +130,36 @@ def integrate(p: Params, t_end: float, state0: np.ndarray | None = None, *,
     final = s[:, -1] if s.shape[1] else s0
     return Trajectory(t=sol.t * d.tau, x_c=s[0] * d.l0, y=s[1] * d.l0, n_m=s[2].copy(),
                       n_c=s[3].copy(), runaway=runaway, final_state=final.copy())
+
+
+def _fast_rhs(d, law: str):
+    """Scalar (float) version of :func:`mc_ros.model.rhs` for the integrator: same equations,
+    several times faster than the vectorised numpy form on a 4-vector."""
+    import math
+
+    kc, km, Nm, Nc = float(d.kappa_c), float(d.kappa_m), float(d.N_m), float(d.N_c)
+    vu, vb, fs, fd, Fb = float(d.v_u), float(d.v_b), float(d.f_s), float(d.f_d), float(d.F_b)
+    w, kon, koff = float(d.omega), float(d.k_on), float(d.k_off)
+    piecewise = law == "piecewise"
+    if law not in ("linear", "piecewise"):
+        raise ValueError(f"force_velocity law must be 'linear' or 'piecewise', got {law!r}")
+    cap = model._EXP_MAX
+
+    def f(_t, s):
+        x, y, nm, nc = s
+        dx = -nc * kc * x - nm * km * y
+        fl = km * y
+        if piecewise and fl <= 0.0:
+            vm = vu
+        elif piecewise and fl > fs:
+            vm = -vb
+        else:
+            vm = vu * (1.0 - fl / fs)
+        dnm = w * (Nm - nm) - nm * math.exp(min(abs(fl) / fd, cap))
+        dnc = kon * (Nc - nc) - koff * nc * math.exp(min(abs(kc * x) / Fb, cap))
+        return [dx, vm + dx, dnm, dnc]
+
+    return f
 
 
 def limit_cycle_measure(t: np.ndarray, x: np.ndarray) -> tuple[float | None, float]:
