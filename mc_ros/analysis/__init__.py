@@ -1,0 +1,29 @@
+"""Offline analysis of recorded sessions (``mc_analyze``), usable from notebooks. No rclpy.
+
+>>> from mc_ros.analysis import load_recording, analyze            # doctest: +SKIP
+>>> rec = load_recording("sim_node_2025_01_31-12_00_00")           # bag dir or .mcap
+>>> a = rec.arrays()                                               # {"t", "x_c", ...} numpy
+>>> result = analyze(rec)                                          # or analyze(path)
+>>> [(s.start, s.end, s.observed_class, s.agrees) for s in result.segments]
+>>> result.to_json()                                               # the --json document
+>>> from mc_ros.analysis import recording_from_arrays, signal_stats
+>>> analyze(recording_from_arrays(t, {"x_c": x}, params=p))        # arrays directly
+
+See docs/analysis.md for the rules and the JSON schema.
+"""
+
+from .core import (
+    CLASSES, Analysis, Rule, Segment, analyze, classify_signals, expected_classes, predict,
+    segment_bounds, transient_duration,
+)
+from .recording import (
+    ROLES, Change, Recording, RecordingInputError, Signal, load_recording, recording_from_arrays,
+)
+from .signals import SignalStats, signal_stats
+
+__all__ = [
+    "analyze", "Analysis", "Segment", "Rule", "CLASSES", "classify_signals", "predict",
+    "expected_classes", "segment_bounds", "transient_duration", "load_recording",
+    "recording_from_arrays", "Recording", "Signal", "Change", "RecordingInputError", "ROLES",
+    "signal_stats", "SignalStats",
+]

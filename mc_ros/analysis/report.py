@@ -1,0 +1,349 @@
+"""``mc_analyze --report DIR``: PNG figures and a Markdown report (matplotlib, Agg backend).
+
+Figures: ``timeseries.png`` (all signals, segment boundaries, discarded transients shaded),
+per segment ``segment_<i>_portrait.png`` (n_m against x_c, as Fig. 3b of the paper, with the
+mean-field trajectory of the segment's parameters), ``segment_<i>_spectrum.png`` (Welch
+spectrum of x_c, observed peak and predicted frequencies marked),
+``segment_<i>_comparison.png`` (the recorded x_c beside the mean-field x_c over the same
+time span, same scale) and ``phase_diagram.png`` (every segment's point on the N_c-v_u phase
+diagram of the linear analysis). ``report.md`` links them; ``analysis.json`` is the
+``--json`` document.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..params import Params
+from .core import Analysis, Segment, _key
+from .signals import welch_psd
+
+__all__ = ["write_report", "mean_field_reference"]
+
+_LABELS = {"x_c": ("x_c", "nm", 1e9), "y": ("y", "nm", 1e9), "n_m": ("n_m", "", 1.0),
+           "n_c": ("n_c", "", 1.0), "traction": ("traction", "pN", 1e12)}
+_CLASS_COLOURS = {"steady": "#440154", "noisy_steady": "#5b7fa8",
+                  "decaying_oscillation": "#33638D", "sustained_oscillation": "#29AF7F",
+                  "runaway": "#d9a600", None: "#999999"}
+_MAX_PLOT = 20000
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _decimate(t: np.ndarray, v: np.ndarray, n: int = _MAX_PLOT):
+    """Min/max decimation for plotting long series (keeps the envelope)."""
+    if t.size <= n:
+        return t, v
+    k = int(math.ceil(t.size / (n // 2)))
+    m = (t.size // k) * k
+    tt = t[:m].reshape(-1, k)
+    vv = v[:m].reshape(-1, k)
+    imin, imax = vv.argmin(axis=1), vv.argmax(axis=1)
+    r = np.arange(vv.shape[0])
+    first = np.minimum(imin, imax)
+    second = np.maximum(imin, imax)
+    ts = np.stack([tt[r, first], tt[r, second]], axis=1).ravel()
+    vs = np.stack([vv[r, first], vv[r, second]], axis=1).ravel()
+    return ts, vs
+
+
+@functools.lru_cache(maxsize=64)
+def _mf_cached(key: tuple, span: float):
+    from ..dynamics import initial_state, integrate
+
+    p = Params.from_mapping(dict(key), ignore=())
+    settle = 6.0
+    s0 = initial_state(p)
+    tr = integrate(p, settle, s0, n_points=int(settle * 400))
+    if tr.runaway:
+        return tr.t, tr.x_c, tr.n_m
+    tr2 = integrate(p, span, tr.final_state, n_points=max(200, int(span * 400)))
+    return tr2.t, tr2.x_c, tr2.n_m
+
+
+def mean_field_reference(p: Params, span: float = 2.0):
+    """(t [s], x_c [m], n_m) of the mean-field ODE at ``p`` over ``span`` seconds, after
+    6 s from the perturbed fixed point (the limit cycle, the fixed point, or a runaway)."""
+    return _mf_cached(_key(p), float(round(span, 3)))
+
+
+def _fmt(v, scale=1.0, digits=4):
+    if v is None:
+        return "–"
+    return f"{v * scale:.{digits}g}"
+
+
+def _window(seg: Segment) -> float:
+    f = seg.stats.get("x_c").frequency_hz if seg.stats.get("x_c") else None
+    lc = (seg.predicted or {}).get("limit_cycle") or {}
+    f = lc.get("frequency_hz") or f
+    span = 5.0 / f if f else 2.0
+    avail = float(seg.data["t"][-1] - seg.data["t"][0]) if seg.data.get("t", np.empty(0)).size > 1 \
+        else span
+    return float(min(max(span, 0.5), 10.0, max(avail, 0.1)))
+
+
+def _timeseries(a: Analysis, out: Path, plt) -> str:
+    rec = a.recording
+    roles = [r for r in ("x_c", "y", "n_m", "n_c", "traction") if r in rec.signals]
+    fig, axes = plt.subplots(len(roles), 1, figsize=(10, 1.7 * len(roles) + 0.8), sharex=True,
+                             squeeze=False)
+    for ax, role in zip(axes[:, 0], roles):
+        s = rec.signals[role]
+        name, unit, scale = _LABELS[role]
+        t, v = _decimate(s.t, s.values * scale)
+        ax.plot(t, v, lw=0.6, color="k")
+        ax.set_ylabel(f"{name} [{unit}]" if unit else name)
+        for seg in a.segments:
+            ax.axvspan(seg.start, seg.analysed_from, color="0.85", lw=0)
+            ax.axvline(seg.start, color="C3", lw=0.8, ls="--")
+    top = axes[0, 0]
+    for seg in a.segments:
+        top.text(0.5 * (seg.start + seg.end), 1.02, f"{seg.index}: {seg.observed_class or '?'}",
+                 transform=top.get_xaxis_transform(), ha="center", va="bottom", fontsize=7,
+                 color=_CLASS_COLOURS.get(seg.observed_class, "k"))
+    axes[-1, 0].set_xlabel("t [s from the start of the recording]")
+    fig.suptitle(f"{Path(rec.path).name if rec.path else 'arrays'}"
+                 f"{' (' + rec.model + ')' if rec.model else ''}: segments (dashed), "
+                 "discarded transients (grey)", fontsize=9)
+    fig.tight_layout()
+    name = "timeseries.png"
+    fig.savefig(out / name, dpi=110)
+    plt.close(fig)
+    return name
+
+
+def _portrait(seg: Segment, out: Path, plt, mf) -> str | None:
+    d = seg.data
+    if "x_c" not in d or "n_m" not in d or d["x_c"].size < 2:
+        return None
+    fig, ax = plt.subplots(figsize=(5, 4.2))
+    x, n = d["x_c"], d["n_m"]
+    if x.size > _MAX_PLOT:
+        step = int(math.ceil(x.size / _MAX_PLOT))
+        x, n = x[::step], n[::step]
+    ax.plot(x * 1e9, n, lw=0.5, color="k", alpha=0.7, label="recorded")
+    if mf is not None:
+        ax.plot(mf[1] * 1e9, mf[2], lw=1.5, color="C1", label="mean field")
+    fp = (seg.predicted or {}).get("fixed_point")
+    if fp:
+        ax.plot([fp["x_c"] * 1e9], [fp["n_m"]], "o", color="C3", ms=5, label="fixed point")
+    ax.set_xlabel("x_c [nm]")
+    ax.set_ylabel("n_m")
+    ax.set_title(f"segment {seg.index}: n_m - x_c phase portrait", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    name = f"segment_{seg.index}_portrait.png"
+    fig.savefig(out / name, dpi=110)
+    plt.close(fig)
+    return name
+
+
+def _spectrum(seg: Segment, out: Path, plt) -> str | None:
+    d = seg.data
+    if "x_c" not in d or d["x_c"].size < 16:
+        return None
+    t, x = d["t"], d["x_c"]
+    dt = float(np.median(np.diff(t)))
+    xx = x - np.polyval(np.polyfit(t - t[0], x, 1), t - t[0])
+    f, P, _ = welch_psd(xx, 1.0 / dt)
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    pos = f > 0
+    ax.semilogy(f[pos], np.maximum(P[pos], 1e-300) * 1e18, lw=0.8, color="k", label="recorded x_c")
+    st = seg.stats.get("x_c")
+    if st and st.frequency_hz:
+        ax.axvline(st.frequency_hz, color="C0", lw=1, label=f"observed {st.frequency_hz:.3g} Hz")
+    pred = seg.predicted or {}
+    lc = pred.get("limit_cycle")
+    if lc:
+        ax.axvline(lc["frequency_hz"], color="C1", ls="--", lw=1.2,
+                   label=f"mean-field limit cycle {lc['frequency_hz']:.3g} Hz")
+    if pred.get("oscillation_frequency_hz"):
+        ax.axvline(pred["oscillation_frequency_hz"], color="C2", ls=":", lw=1.2,
+                   label=f"linear (Im λ) {pred['oscillation_frequency_hz']:.3g} Hz")
+    fmax = max([v for v in (st.frequency_hz if st else None, (lc or {}).get("frequency_hz"),
+                            pred.get("oscillation_frequency_hz")) if v] or [10.0])
+    ax.set_xlim(0, min(f[-1], max(5 * fmax, 5.0)))
+    ax.set_xlabel("f [Hz]")
+    ax.set_ylabel("PSD of x_c [nm²/Hz]")
+    ax.set_title(f"segment {seg.index}: power spectrum", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    name = f"segment_{seg.index}_spectrum.png"
+    fig.savefig(out / name, dpi=110)
+    plt.close(fig)
+    return name
+
+
+def _comparison(seg: Segment, out: Path, plt, mf, model: str | None) -> str | None:
+    d = seg.data
+    if "x_c" not in d or d["x_c"].size < 2:
+        return None
+    span = _window(seg)
+    t, x = d["t"], d["x_c"]
+    m = t >= t[-1] - span
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.4), sharey=True)
+    axes[0].plot(t[m] - t[m][0], x[m] * 1e9, lw=0.8, color="k")
+    axes[0].set_title(f"recorded ({model or 'unknown model'}), segment {seg.index}", fontsize=9)
+    if mf is not None:
+        tm = mf[0] - mf[0][0]
+        mm = tm <= span
+        axes[1].plot(tm[mm], mf[1][mm] * 1e9, lw=1.2, color="C1")
+    axes[1].set_title("mean field, same parameters", fontsize=9)
+    for ax in axes:
+        ax.set_xlabel("t [s]")
+    axes[0].set_ylabel("x_c [nm]")
+    fig.tight_layout()
+    name = f"segment_{seg.index}_comparison.png"
+    fig.savefig(out / name, dpi=110)
+    plt.close(fig)
+    return name
+
+
+def _phase_diagrams(a: Analysis, out: Path, plt) -> list[str]:
+    from .. import model
+
+    groups: dict[tuple, list[Segment]] = {}
+    for seg in a.segments:
+        rest = tuple(sorted((k, v) for k, v in seg.parameters.items() if k not in ("N_c", "v_u")))
+        groups.setdefault(rest, []).append(seg)
+    names = []
+    for gi, (rest, segs) in enumerate(groups.items()):
+        p = Params.from_mapping(segs[0].parameters, ignore=())
+        nc_max = max(15.0, 1.3 * max(s.parameters["N_c"] for s in segs))
+        vu_max = max(15 * p.v0, 1.3 * max(s.parameters["v_u"] for s in segs))
+        Nc = np.linspace(max(0.5, 0.02 * nc_max), nc_max, 160)
+        vu = np.linspace(vu_max / 200, vu_max, 200)
+        codes, _ = model.phase_grid(p, N_c=Nc, v_u=vu)
+        from matplotlib.colors import ListedColormap
+
+        cmap = ListedColormap(list(model.PHASES.values()))
+        fig, ax = plt.subplots(figsize=(6, 4.5))
+        ax.pcolormesh(vu * 1e6, Nc, codes, cmap=cmap, vmin=-0.5, vmax=3.5, shading="auto")
+        for seg in segs:
+            ax.plot(seg.parameters["v_u"] * 1e6, seg.parameters["N_c"], "o", ms=7, mfc="w",
+                    mec="k", mew=1.5)
+            ax.annotate(f"{seg.index}: {seg.observed_class or '?'}",
+                        (seg.parameters["v_u"] * 1e6, seg.parameters["N_c"]), xytext=(6, 4),
+                        textcoords="offset points", color="k", fontsize=8,
+                        bbox=dict(boxstyle="round,pad=0.2", fc="w", ec="none", alpha=0.8))
+        handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in model.PHASES.values()]
+        ax.legend(handles, list(model.PHASES), fontsize=7, loc="upper right", title="phase",
+                  title_fontsize=7)
+        ax.set_xlabel("v_u [µm/s]")
+        ax.set_ylabel("N_c")
+        ax.set_title("segments on the N_c - v_u phase diagram (linear analysis)", fontsize=9)
+        fig.tight_layout()
+        name = "phase_diagram.png" if gi == 0 else f"phase_diagram_{gi}.png"
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        names.append(name)
+    return names
+
+
+def _markdown(a: Analysis, figs: dict, diagrams: list[str], timeseries: str) -> str:
+    rec = a.recording
+    doc = a.to_json()
+    lines = [f"# Analysis of `{rec.path or 'arrays'}`", ""]
+    lines.append(f"- model: {rec.model or 'unknown'}; seed: {rec.seed}; duration "
+                 f"{rec.duration:.3f} s; {rec.messages} messages")
+    lines.append(f"- start parameters from: {rec.parameter_source}")
+    if rec.truncated:
+        lines.append(f"- **truncated recording**: {rec.recovery}")
+    if rec.unknown_topics:
+        lines.append(f"- ignored topics: {', '.join(rec.unknown_topics)}")
+    if rec.missing_roles:
+        lines.append(f"- missing topics: {', '.join(rec.missing_roles)}")
+    for w in a.warnings:
+        lines.append(f"- warning: {w}")
+    lines += ["", "Observed (recording) beside predicted (mean-field theory). Classification "
+              "and transient rules: docs/analysis.md.", "",
+              "| seg | t [s] | changed | observed | f [Hz] | A(x_c) [nm] | phase | "
+              "Hopf dist. [µm/s] | f_lc [Hz] | A_lc [nm] | agrees |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for seg in a.segments:
+        x = seg.stats.get("x_c")
+        pred = seg.predicted or {}
+        lc = pred.get("limit_cycle") or {}
+        changed = ", ".join(f"{k}={v:g}" for k, v in seg.changed.items()) or "start"
+        lines.append(
+            f"| {seg.index} | {seg.start:.3f}–{seg.end:.3f} | {changed} | "
+            f"{seg.observed_class or '–'} | {_fmt(x.frequency_hz if x else None)} | "
+            f"{_fmt(x.amplitude if x else None, 1e9)} | {pred.get('phase', '–')} | "
+            f"{_fmt(pred.get('hopf_distance_v_u'), 1e6, 3)} | {_fmt(lc.get('frequency_hz'))} | "
+            f"{_fmt(lc.get('amplitude_x_c'), 1e9)} | "
+            f"{'yes' if seg.agrees else ('no' if seg.agrees is False else '–')} |")
+    lines += ["", f"![time series]({timeseries})", ""]
+    for name in diagrams:
+        lines += [f"![phase diagram]({name})", ""]
+    for seg, sj in zip(a.segments, doc["segments"]):
+        lines += [f"## Segment {seg.index}: {seg.start:.3f}–{seg.end:.3f} s", ""]
+        lines.append(f"Transient discarded: {seg.transient_s:.3f} s; {seg.samples} samples "
+                     "analysed.")
+        lines.append("")
+        lines.append(f"Observed: **{seg.observed_class}** — {seg.evidence.get('reason', '')}.")
+        pred = seg.predicted or {}
+        if pred:
+            note = seg.agreement.get("note") or seg.agrees
+            lines.append(f"Predicted: phase **{pred.get('phase')}**, mean-field "
+                         f"{pred.get('mean_field_class')}; agreement: {note}.")
+        lines += ["", "| signal | mean | std | f [Hz] | prominence | amplitude | decay [s] | "
+                  "drift [/s] |", "|---|---|---|---|---|---|---|---|"]
+        for role, s in sj["observed"]["signals"].items():
+            if s is None:
+                lines.append(f"| {role} | – | – | – | – | – | – | – |")
+                continue
+            lines.append("| " + " | ".join([role] + [_fmt(s[k]) for k in (
+                "mean", "std", "frequency_hz", "prominence", "amplitude", "decay_time_s",
+                "drift_per_s")]) + " |")
+        lines.append("")
+        for key in ("comparison", "portrait", "spectrum"):
+            name = figs.get(seg.index, {}).get(key)
+            if name:
+                lines += [f"![{key}]({name})", ""]
+    lines += ["Machine-readable: [analysis.json](analysis.json)", ""]
+    return "\n".join(lines)
+
+
+def write_report(a: Analysis, directory: str | Path) -> Path:
+    """Write the figures, ``report.md`` and ``analysis.json`` into ``directory``; returns the
+    path of ``report.md``. ``a`` must come from ``analyze(..., keep_data=True)``."""
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    plt = _plt()
+    ts = _timeseries(a, out, plt)
+    figs: dict[int, dict[str, str | None]] = {}
+    for seg in a.segments:
+        mf = None
+        if seg.predicted is not None:
+            try:
+                p = Params.from_mapping(seg.parameters, ignore=())
+                mf = mean_field_reference(p, _window(seg) if seg.data else 2.0)
+            except Exception:  # noqa: BLE001 - a figure without the overlay
+                mf = None
+        figs[seg.index] = {
+            "comparison": _comparison(seg, out, plt, mf, a.recording.model),
+            "portrait": _portrait(seg, out, plt, mf),
+            "spectrum": _spectrum(seg, out, plt),
+        }
+    try:
+        diagrams = _phase_diagrams(a, out, plt)
+    except Exception as exc:  # noqa: BLE001
+        a.warnings.append(f"phase diagram not drawn: {exc}")
+        diagrams = []
+    (out / "analysis.json").write_text(json.dumps(a.to_json(), indent=1, allow_nan=False))
+    md = out / "report.md"
+    md.write_text(_markdown(a, figs, diagrams, ts))
+    return md

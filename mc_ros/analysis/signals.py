@@ -1,0 +1,309 @@
+"""Observed statistics of one sampled signal (numpy/scipy only; see docs/analysis.md).
+
+:func:`signal_stats` returns the public per-signal numbers of ``mc_analyze --json``
+(``mean``, ``std``, ``frequency_hz``, ``prominence``, ``amplitude``, ``decay_time_s``,
+``drift_per_s``) and, in :class:`SignalStats`, the intermediate quantities the classification
+rule uses (cycle amplitudes, coherence, spectral contrast).
+
+Definitions (all on the analysed stretch, after the transient):
+
+* ``drift_per_s``: least-squares slope [unit/s]; the oscillation measures below use the
+  linearly detrended signal.
+* ``frequency_hz``: the highest local maximum of the Welch power spectrum (Hann windows of
+  ``nperseg`` = the largest power of two <= n/4, between 256 and 16384 samples, 50 % overlap,
+  4x zero padding, parabolic interpolation of log power) above 2 frequency bins; when at least
+  3 cycles are found (upward crossings, with hysteresis, of the signal band-passed to
+  [0.5 f, 1.6 f]), the mean cycle frequency, if within 25 % of the spectral peak.
+* ``prominence``: the fraction of the detrended signal's power (Welch, f > 0) within
+  +-max(2 bins, 10 % of f) of that peak; 1 for a pure sinusoid, about 2 w / (fs / 2) for
+  white noise.
+* ``amplitude``: half the peak-to-peak range per cycle, median over the cycles; taken on the
+  raw signal when it is clean (the part above 10 f is < 2 % of its standard deviation),
+  otherwise on the signal low-passed at 4 f. Without cycles, half the peak-to-peak range of
+  the whole stretch.
+* ``decay_time_s``: lag at which the envelope (|Hilbert transform|) of the autocorrelation
+  (unbiased, of the detrended signal, lags up to 0.4 of the stretch) first falls below 1/e;
+  if it never does, the extrapolation of an exponential fit of the envelope (so values longer
+  than the stretch mean "sustained"; None when the envelope does not decay at all).
+
+Evidence for the classification (:class:`SignalStats`, not in the per-signal JSON object):
+``contrast`` (mean power density in the peak band over that of the flanking bands
+[f - 3w, f - w) and (f + w, f + 3w]), ``coherence`` (the autocorrelation envelope, at
+5 periods, of the signal band-passed to [0.5 f, 1.6 f]: ~1 for a sustained oscillation even in
+white noise, exp(-5 gamma / f) for noise-driven oscillations damped at rate gamma), the cycle
+amplitudes and times.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["SignalStats", "signal_stats", "uniform", "welch_psd", "PUBLIC_KEYS"]
+
+PUBLIC_KEYS = ("mean", "std", "frequency_hz", "prominence", "amplitude", "decay_time_s",
+               "drift_per_s")
+_NPERSEG_MIN, _NPERSEG_MAX = 256, 16384
+#: lag of the coherence measure, in periods of the dominant frequency
+COHERENCE_PERIODS = 5
+
+
+@dataclass
+class SignalStats:
+    """Statistics of one signal over one stretch (SI units of the signal)."""
+
+    n: int
+    mean: float | None = None
+    std: float | None = None
+    frequency_hz: float | None = None
+    prominence: float | None = None
+    amplitude: float | None = None
+    decay_time_s: float | None = None
+    drift_per_s: float | None = None
+    # -- evidence for the classification (not in the public per-signal JSON object)
+    spectral_frequency_hz: float | None = None
+    contrast: float | None = None  #: peak power density / density of the flanking bands
+    cycle_times: np.ndarray = field(default_factory=lambda: np.empty(0))  #: cycle starts [s]
+    cycle_amplitudes: np.ndarray = field(default_factory=lambda: np.empty(0))
+    #: envelope of the autocorrelation of the band-passed signal at 5 periods (1 = coherent)
+    coherence: float | None = None
+    detrended_std: float | None = None
+    clean: bool = False
+    psd: tuple[np.ndarray, np.ndarray] | None = None  #: (f [Hz], power density)
+
+    def public(self) -> dict:
+        """The per-signal object of the JSON output (floats or None)."""
+        return {k: _num(getattr(self, k)) for k in PUBLIC_KEYS}
+
+
+def _num(v):
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def uniform(t: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, bool]:
+    """(t, v, dt, resampled): the samples on a uniform grid (linear interpolation if the
+    stamps are not evenly spaced within 1 %, e.g. gaps from a paused node)."""
+    t = np.asarray(t, dtype=float)
+    v = np.asarray(v, dtype=float)
+    if t.size < 2:
+        return t, v, math.nan, False
+    d = np.diff(t)
+    dt = float(np.median(d))
+    if not dt > 0:
+        ok = np.concatenate([[True], d > 0])
+        t, v = t[ok], v[ok]
+        if t.size < 2:
+            return t, v, math.nan, False
+        d = np.diff(t)
+        dt = float(np.median(d))
+    if np.all(np.abs(d - dt) <= 0.01 * dt):
+        return t, v, dt, False
+    n = int(math.floor((t[-1] - t[0]) / dt)) + 1
+    tu = t[0] + dt * np.arange(n)
+    return tu, np.interp(tu, t, v), dt, True
+
+
+def welch_psd(x: np.ndarray, fs: float, pad: int = 4) -> tuple[np.ndarray, np.ndarray, int]:
+    """(f, P, nperseg): Welch power spectral density of a (detrended) signal."""
+    from scipy.signal import welch
+
+    n = x.size
+    nper = 1 << int(math.floor(math.log2(max(n / 4, 1))))
+    nper = min(max(nper, _NPERSEG_MIN), _NPERSEG_MAX, n)
+    f, P = welch(x, fs=fs, window="hann", nperseg=nper, noverlap=nper // 2, nfft=pad * nper,
+                 detrend="constant", scaling="density")
+    return f, P, nper
+
+
+def _parabolic_peak(f: np.ndarray, P: np.ndarray, i: int) -> float:
+    if 0 < i < P.size - 1 and P[i - 1] > 0 and P[i] > 0 and P[i + 1] > 0:
+        a, b, c = np.log(P[i - 1]), np.log(P[i]), np.log(P[i + 1])
+        den = a - 2 * b + c
+        if den < 0:
+            return float(f[i] + 0.5 * (a - c) / den * (f[1] - f[0]))
+    return float(f[i])
+
+
+def _sos(kind: str, freqs, fs: float, order: int = 2):
+    from scipy.signal import butter
+
+    return butter(order, freqs, btype=kind, fs=fs, output="sos")
+
+
+def _filt(sos, x: np.ndarray) -> np.ndarray:
+    from scipy.signal import sosfiltfilt
+
+    return sosfiltfilt(sos, x, padtype="odd", padlen=min(x.size - 1, 3 * 50))
+
+
+def _crossings(b: np.ndarray, t: np.ndarray, hyst: float) -> np.ndarray:
+    """Times of upward zero crossings of ``b`` that follow a dip below ``-hyst``."""
+    below = b < -hyst
+    above = b > hyst
+    # state machine, vectorised: positions where we were last "below" before going above
+    state = np.zeros(b.size, dtype=np.int8)
+    state[below] = -1
+    state[above] = 1
+    idx = np.nonzero(state)[0]
+    if idx.size < 2:
+        return np.empty(0)
+    s = state[idx]
+    flips = np.nonzero((s[:-1] == -1) & (s[1:] == 1))[0]
+    out = []
+    for j in flips:
+        lo, hi = idx[j], idx[j + 1]  # b[lo] < -h, b[hi] > h: a zero crossing in between
+        seg = b[lo:hi + 1]
+        k = lo + int(np.nonzero(seg >= 0)[0][0]) - 1
+        frac = -b[k] / (b[k + 1] - b[k]) if b[k + 1] != b[k] else 0.0
+        out.append(t[k] + frac * (t[k + 1] - t[k]))
+    return np.asarray(out)
+
+
+def _acf_envelope(x: np.ndarray, max_lag: int) -> np.ndarray:
+    """Unbiased autocorrelation (normalised to 1 at lag 0) and its Hilbert envelope."""
+    from scipy.signal import hilbert
+
+    n = x.size
+    nfft = 1 << int(math.ceil(math.log2(2 * n)))
+    F = np.fft.rfft(x, nfft)
+    r = np.fft.irfft(F * np.conj(F), nfft)[:max_lag + 1]
+    r = r / (n - np.arange(max_lag + 1))
+    if not r[0] > 0:
+        return np.zeros(max_lag + 1)
+    r = r / r[0]
+    # mirror to an even function before the Hilbert transform (lag 0 in the middle)
+    full = np.concatenate([r[:0:-1], r])
+    env = np.abs(hilbert(full))[max_lag:]
+    return np.minimum(env, 1.0)
+
+
+def signal_stats(t: np.ndarray, v: np.ndarray, *, keep_psd: bool = False) -> SignalStats:
+    """All statistics of one signal (see the module docstring)."""
+    t, v, dt, _ = uniform(t, v)
+    n = int(v.size)
+    st = SignalStats(n=n)
+    if n == 0:
+        return st
+    finite = np.isfinite(v)
+    if not finite.all():
+        t, v = t[finite], v[finite]
+        n = st.n = int(v.size)
+        if n == 0:
+            return st
+    st.mean = float(np.mean(v))
+    st.std = float(np.std(v))
+    if n < 8 or not dt > 0:
+        st.amplitude = 0.5 * float(np.ptp(v))
+        return st
+    fs = 1.0 / dt
+    tt = t - t[0]
+    slope, icpt = np.polyfit(tt, v, 1)
+    st.drift_per_s = float(slope)
+    x = v - (slope * tt + icpt)
+    st.detrended_std = float(np.std(x))
+    scale = max(abs(st.mean), float(np.max(np.abs(v))))
+    if not st.detrended_std > 1e-12 * scale or st.detrended_std == 0.0:
+        st.amplitude = 0.5 * float(np.ptp(v))
+        st.prominence = 0.0
+        return st
+    # -- spectrum --------------------------------------------------------------------------
+    f, P, nper = welch_psd(x, fs)
+    if keep_psd:
+        st.psd = (f, P)
+    df_bin = fs / nper
+    total = float(np.sum(P[1:]))
+    search = (f >= 2 * df_bin)
+    i_peak = None
+    if total > 0 and np.count_nonzero(search) >= 3:
+        Ps = np.where(search, P, -np.inf)
+        # local maxima only (a red-noise spectrum falling from DC has none at its edge)
+        loc = np.zeros(P.size, dtype=bool)
+        loc[1:-1] = (P[1:-1] >= P[:-2]) & (P[1:-1] > P[2:])
+        cand = np.nonzero(loc & search)[0]
+        if cand.size:
+            i_peak = int(cand[np.argmax(Ps[cand])])
+    if i_peak is None:
+        st.prominence = 0.0
+        st.amplitude = 0.5 * float(np.ptp(v))
+        st.decay_time_s = _decay_time(x, dt)
+        return st
+    f_spec = _parabolic_peak(f, P, i_peak)
+    st.spectral_frequency_hz = f_spec
+    w = max(2 * df_bin, 0.1 * f_spec)
+    band = (f >= f_spec - w) & (f <= f_spec + w) & (f > 0)
+    st.prominence = float(np.sum(P[band]) / total)
+    flank = ((f >= f_spec - 3 * w) & (f < f_spec - w)) | ((f > f_spec + w) & (f <= f_spec + 3 * w))
+    flank &= f >= df_bin
+    peak_density = float(np.mean(P[band]))
+    flank_density = float(np.mean(P[flank])) if np.any(flank) else 0.0
+    st.contrast = peak_density / flank_density if flank_density > 0 else math.inf
+    # -- cycles ------------------------------------------------------------------------------
+    nyq = 0.5 * fs
+    freq = f_spec
+    lo, hi = 0.5 * f_spec, min(1.6 * f_spec, 0.95 * nyq)
+    cycles = np.empty(0)
+    b = None
+    if lo < hi and n > 30:
+        try:
+            b = _filt(_sos("bandpass", [lo, hi], fs), x)
+            cycles = _crossings(b, tt, 0.3 * float(np.std(b)))
+        except ValueError:
+            b, cycles = None, np.empty(0)
+    if cycles.size >= 4:
+        f_cyc = (cycles.size - 1) / (cycles[-1] - cycles[0])
+        if abs(f_cyc / f_spec - 1) <= 0.25:
+            freq = float(f_cyc)
+    st.frequency_hz = float(freq)
+    # -- amplitude per cycle -----------------------------------------------------------------
+    src = v
+    if 10 * freq < 0.95 * nyq:
+        smooth10 = _filt(_sos("lowpass", 10 * freq, fs, order=4), x)
+        resid = float(np.std(x - smooth10))
+        st.clean = resid <= 0.02 * st.detrended_std
+        if not st.clean and 4 * freq < 0.95 * nyq:
+            src = _filt(_sos("lowpass", 4 * freq, fs, order=4), x) + (slope * tt + icpt)
+    else:
+        st.clean = True
+    if cycles.size >= 2:
+        edges = np.searchsorted(tt, cycles)
+        amps = np.array([0.5 * float(np.ptp(src[a:b_])) for a, b_ in zip(edges[:-1], edges[1:])
+                         if b_ - a >= 2])
+        st.cycle_times = cycles[:-1][:amps.size] + t[0]
+        st.cycle_amplitudes = amps
+        st.amplitude = float(np.median(amps)) if amps.size else 0.5 * float(np.ptp(src))
+    else:
+        st.amplitude = 0.5 * float(np.ptp(src))
+    st.decay_time_s = _decay_time(x, dt)
+    if b is not None:
+        lag5 = int(round(COHERENCE_PERIODS / (freq * dt)))
+        if 0 < lag5 <= n // 2:
+            st.coherence = float(_acf_envelope(b, lag5)[lag5])
+    return st
+
+
+def _decay_time(x: np.ndarray, dt: float) -> float | None:
+    n = x.size
+    max_lag = n // 2
+    if max_lag < 4:
+        return None
+    env = _acf_envelope(x, max_lag)
+    # the last fifth of the lags carries the edge effects of the Hilbert transform
+    use = max(4, int(0.8 * max_lag))
+    env = env[:use + 1]
+    lags = np.arange(use + 1) * dt
+    below = np.nonzero(env < math.exp(-1))[0]
+    if below.size:
+        j = int(below[0])
+        e0, e1 = env[j - 1], env[j]
+        frac = (e0 - math.exp(-1)) / (e0 - e1) if e0 != e1 else 0.0
+        return float(lags[j - 1] + frac * dt)
+    ok = env > 0.05
+    if np.count_nonzero(ok) < 4:
+        return None
+    slope = np.polyfit(lags[ok], np.log(env[ok]), 1)[0]
+    return float(-1.0 / slope) if slope < 0 else None

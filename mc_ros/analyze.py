@@ -1,0 +1,161 @@
+"""``mc_analyze PATH``: offline stability analysis of a recorded session (issue 5).
+
+Also ``python -m mc_ros.analyze`` and ``ros2 run mc_ros mc_analyze``. PATH is a bag directory
+or a bare ``.mcap`` file (ours, or any ROS 2 MCAP with the same topics and types). The session
+is cut at every change of a model parameter recorded on ``/parameter_events``; for each segment
+the observed behaviour (statistics of n_m, n_c, x_c, y, traction and a class) is printed beside
+the prediction of the mean-field theory. ``--json`` prints one JSON document, ``--report DIR``
+writes figures and a Markdown report. Rules and schema: docs/analysis.md.
+
+Exit status: 0 done, 2 bad input (missing path, empty file, not an MCAP, no bag, no x_c topic,
+bad options) with one line on stderr. No rclpy import.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+
+from .params import ParameterError, load_params, parse_overrides
+
+EXIT_INPUT = 2
+
+__all__ = ["main", "build_parser", "format_table"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="mc_analyze",
+        description="Segment a recorded mc_ros session at its parameter changes and compare, "
+                    "for each segment, the observed behaviour with the mean-field prediction.",
+        epilog="example: mc_analyze sim_node_2025_01_31-12_00_00 --report out/ "
+               "--topic traction=/fa1/traction")
+    ap.add_argument("path", help="bag directory or .mcap file")
+    ap.add_argument("--json", action="store_true", help="print one JSON document to stdout")
+    ap.add_argument("--report", metavar="DIR", help="write PNG figures and report.md into DIR")
+    ap.add_argument("--topic", action="append", default=[], metavar="ROLE=NAME",
+                    help="topic of a signal (n_m, n_c, x_c, y, traction, "
+                         "substrate_displacement), e.g. traction=/fa1/traction; repeatable")
+    ap.add_argument("--params-file", metavar="YAML",
+                    help="start parameters from a ROS 2 parameter file or preset (replacing "
+                         "the recorded ones)")
+    ap.add_argument("-p", "--param", action="append", default=[], metavar="NAME=VALUE",
+                    help="start-parameter override in SI units; repeatable")
+    ap.add_argument("--node", metavar="NAME",
+                    help="take parameter changes from this node (default: the recorded "
+                         "sim_node)")
+    ap.add_argument("--transient", default="auto", metavar="SECONDS|auto",
+                    help="settling time discarded at the start of each segment (default "
+                         "auto: 3 / slowest linear rate, within [0.5 s, max fraction])")
+    ap.add_argument("--transient-max-fraction", type=float, default=0.3, metavar="F",
+                    help="auto transient at most this fraction of the segment (default 0.3)")
+    ap.add_argument("--no-limit-cycle", action="store_true",
+                    help="skip the mean-field ODE (linear prediction only; faster)")
+    ap.add_argument("--no-predict", action="store_true",
+                    help="observed statistics only, no prediction")
+    return ap
+
+
+def _fmt(v, scale=1.0, digits=4) -> str:
+    return "-" if v is None else f"{v * scale:.{digits}g}"
+
+
+def format_table(doc: dict) -> str:
+    """The terminal table of an analysis document (``Analysis.to_json()``)."""
+    head = ["seg", "t [s]", "changed", "observed", "f [Hz]", "A x_c [nm]", "decay [s]",
+            "phase", "f_lc [Hz]", "A_lc [nm]", "agrees"]
+    rows = []
+    for s in doc["segments"]:
+        x = s["observed"]["signals"].get("x_c") or {}
+        pred = s["predicted"] or {}
+        lc = pred.get("limit_cycle") or {}
+        changed = ",".join(f"{k}={v:g}" for k, v in s["changed"].items()) or "start"
+        agrees = s["agrees"]
+        rows.append([str(s["index"]), f"{s['start']:.2f}-{s['end']:.2f}", changed,
+                     s["observed"]["class"] or "-", _fmt(x.get("frequency_hz")),
+                     _fmt(x.get("amplitude"), 1e9), _fmt(x.get("decay_time_s"), 1, 3),
+                     pred.get("phase", "-"), _fmt(lc.get("frequency_hz")),
+                     _fmt(lc.get("amplitude_x_c"), 1e9),
+                     "-" if agrees is None else ("yes" if agrees else "NO")])
+    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
+              for i, h in enumerate(head)]
+    out = ["  ".join(h.ljust(w) for h, w in zip(head, widths)),
+           "  ".join("-" * w for w in widths)]
+    out += ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
+    notes = [f"segment {s['index']}: {s['agreement']['note']}" for s in doc["segments"]
+             if s.get("agreement", {}).get("note") and s["agrees"] is False]
+    rec = doc["recording"]
+    info = (f"{rec['path']}: {rec.get('model') or 'unknown model'}, {rec['duration_s']:.2f} s, "
+            f"start parameters from {doc['parameter_source']}")
+    return "\n".join([info, ""] + out + ([""] + notes if notes else []))
+
+
+def _die(msg: str) -> int:
+    print(f"mc_analyze: error: {msg}", file=sys.stderr)
+    return EXIT_INPUT
+
+
+def main(argv: list[str] | None = None) -> int:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    args = build_parser().parse_args(argv)
+    from .analysis import Rule, RecordingInputError, analyze, load_recording
+    from .recording import BagError
+
+    remap = {}
+    for item in args.topic:
+        role, eq, name = item.partition("=")
+        if not eq or not role or not name:
+            return _die(f"--topic {item!r}: expected ROLE=NAME (e.g. traction=/fa1/traction)")
+        remap[role.strip()] = name.strip()
+    try:
+        params = load_params(args.params_file)[0] if args.params_file else None
+        overrides = parse_overrides(args.param) if args.param else None
+    except ParameterError as exc:
+        return _die(str(exc))
+    if args.transient != "auto":
+        try:
+            transient = float(args.transient)
+            if not transient >= 0:
+                raise ValueError
+        except ValueError:
+            return _die(f"--transient {args.transient!r}: expected seconds >= 0 or 'auto'")
+    else:
+        transient = "auto"
+    if not 0 <= args.transient_max_fraction < 1:
+        return _die("--transient-max-fraction must be in [0, 1)")
+    rule = Rule(transient=transient, transient_max_fraction=args.transient_max_fraction)
+    try:
+        rec = load_recording(args.path, topics=remap, params=params, overrides=overrides,
+                             node=args.node)
+    except (BagError, RecordingInputError, ParameterError) as exc:
+        return _die(str(exc))
+    except OSError as exc:
+        return _die(f"{args.path!r}: {exc.strerror or exc}")
+    if rec.truncated:
+        print(f"mc_analyze: warning: {rec.recovery}", file=sys.stderr)
+    result = analyze(rec, rule=rule, predict_=not args.no_predict,
+                     limit_cycle=not args.no_limit_cycle, keep_data=bool(args.report))
+    doc = result.to_json()
+    if args.report:
+        from .analysis.report import write_report
+
+        try:
+            md = write_report(result, args.report)
+        except OSError as exc:
+            return _die(f"cannot write the report to {args.report!r}: {exc.strerror or exc}")
+        doc = result.to_json()
+        if not args.json:
+            print(f"report: {md}")
+    if args.json:
+        print(json.dumps(doc, indent=1, allow_nan=False))
+    else:
+        print(format_table(doc))
+        for w in doc["warnings"]:
+            print(f"warning: {w}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
