@@ -32,6 +32,7 @@ from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult,
 )
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -181,7 +182,12 @@ class SimNode(Node):
         self._stream_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                                       reliability=ReliabilityPolicy.RELIABLE,
                                       durability=DurabilityPolicy.VOLATILE)
-        self._pubs = {name: self.create_publisher(Float64, name, self._stream_qos)
+        # Only the traction publisher keeps rclpy's default QoS-event handlers (incompatible-QoS
+        # warnings): each handler is a waitable the executor rebuilds into its wait set every
+        # spin, and the six streams share one QoS, so one warning source suffices.
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)
+        self._pubs = {name: self.create_publisher(Float64, name, self._stream_qos,
+                                                  event_callbacks=quiet)
                       for name in FLOAT64_TOPICS}
         self._pubs[TRACTION_TOPIC] = self.create_publisher(WrenchStamped, TRACTION_TOPIC,
                                                            self._stream_qos)
@@ -413,7 +419,7 @@ class SimNode(Node):
     def _tick(self) -> None:
         now = time.monotonic()
         if self._last_tick is not None:
-            self._tick_jitter.append(now - self._last_tick - self._tick_period)
+            self._tick_jitter.append(abs(now - self._last_tick - self._tick_period))
             if len(self._tick_jitter) > 1000:
                 del self._tick_jitter[:500]
         self._last_tick = now
@@ -612,6 +618,7 @@ class SimNode(Node):
         achieved = None if self._paused else self._pacer.achieved_factor(now)
         phase, freq = self._prediction
         jit = sorted(self._tick_jitter)
+        p50 = jit[int(0.50 * (len(jit) - 1))] if jit else 0.0
         p99 = jit[int(0.99 * (len(jit) - 1))] if jit else 0.0
         return {
             "real_time_factor": f"{self._factor:g}",
@@ -627,6 +634,7 @@ class SimNode(Node):
             "simulated_time_s": f"{getattr(self._sim, 't', float('nan')):.6g}",
             "lag_s": f"{self._pacer.lag_s(now):.3g}",
             "resyncs": str(self._pacer.resyncs),
+            "tick_jitter_p50_s": f"{p50:.3g}",
             "tick_jitter_p99_s": f"{p99:.3g}",
             "paused": str(self._paused).lower(),
             "regime": str(getattr(self._sim, "regime", "ok")),

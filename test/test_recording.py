@@ -127,6 +127,16 @@ def test_layout_and_metadata(bag):
             assert yaml.safe_load(ch.metadata["offered_qos_profiles"])[0]["history"] == "keep_last"
             assert ch.metadata["topic_type_hash"].startswith("RIHS01_")
         md = {m.name: m.metadata for m in reader.iter_metadata()}
+        # indexed (seeking) reading with a time window uses chunk and message indexes
+        st = stamp_function(T0, 200.0)(1, len(s.k))
+        got = [m.log_time for _, _, m in reader.iter_messages(
+            topics=["/fa1/x_c"], start_time=st[100], end_time=st[200])]
+        assert got == st[100:200]
+    from mcap.stream_reader import StreamReader
+
+    with open(path / "session_0.mcap", "rb") as f:  # every CRC checked, every record parsed
+        records = list(StreamReader(f, validate_crcs=True).records)
+    assert type(records[-1]).__name__ == "Footer"
     assert set(md) == {"mc_ros", "rosbag2"}
     assert yaml.safe_load(md["rosbag2"]["serialized_metadata"])["message_count"] == 6 * len(s.k)
     assert md["mc_ros"]["seed"] == "7" and md["mc_ros"]["model"] == "stochastic"
@@ -280,7 +290,7 @@ def test_cut_anywhere_recovers_prefix(tmp_path):
     data = (path / "b_0.mcap").read_bytes()
     rng = np.random.default_rng(1)
     previous = -1
-    for cut in sorted(rng.integers(200, len(data), 12)):
+    for cut in sorted(rng.integers(len(data) // 8, len(data), 12)):
         f = tmp_path / f"cut{cut}.mcap"
         f.write_bytes(data[:cut])
         b = read_bag(f)
@@ -307,6 +317,13 @@ def test_clear_errors(tmp_path):
     (tmp_path / "dir").mkdir()
     with pytest.raises(BagError, match="not a bag"):
         read_bag(tmp_path / "dir")
+    with BagWriter(tmp_path / "early", flush_interval=3600) as w:
+        w.add_topic("/x_c", cdr.FLOAT64)
+        w.write_many("/x_c", cdr.float64_batch(np.arange(100.0)), list(range(1, 101)))
+    head = (tmp_path / "early" / "early_0.mcap").read_bytes()[:60]
+    (tmp_path / "head.mcap").write_bytes(head)
+    with pytest.raises(BagError, match="before any channel"):
+        read_bag(tmp_path / "head.mcap")
     (tmp_path / "short.mcap").write_bytes(b"\x89MCA")
     with pytest.raises(BagError, match="truncated"):
         read_bag(tmp_path / "short.mcap")
@@ -344,3 +361,22 @@ def test_disk_full_is_a_clear_error(tmp_path):
     with pytest.raises(RecordingError):
         w.close()
     w.close()  # second close is a no-op
+
+
+@pytest.mark.parametrize("name", ["plain_bag", "with space: and #hash", "-dash"])
+def test_metadata_yaml_text_matches_bag_metadata(tmp_path, name):
+    w = BagWriter(tmp_path / name, flush_interval=3600)
+    assert yaml.safe_load(w.metadata_yaml()) == {"rosbag2_bagfile_information": w.bag_metadata()}
+    w.add_topic("/x_c", cdr.FLOAT64)
+    w.add_topic("/traction", cdr.WRENCH_STAMPED, [stream_qos(1000.0)])
+    w.write_many("/x_c", cdr.float64_batch([1.0, 2.0]), [10, 20])
+    w.flush()
+    on_disk = yaml.safe_load((tmp_path / name / "metadata.yaml").read_text())
+    assert on_disk == {"rosbag2_bagfile_information": w.bag_metadata()}
+    assert on_disk["rosbag2_bagfile_information"]["topics_with_message_count"][0][
+        "message_count"] == 2
+    w.close()
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([tmp_path / name]) as r:
+        assert r.message_count == 2

@@ -25,8 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
-from mcap.writer import CompressionType, Writer
-
+from .mcap_io import McapStreamWriter
 from .msgdefs import (
     MessageDefinitionNotFound, dump_yaml, message_definition, qos_profile_dict,
     qos_profiles_yaml, type_description_hash,
@@ -41,8 +40,7 @@ MC_ROS_METADATA = "mc_ros"
 #: Version of the mc_ros metadata record layout.
 MC_ROS_FORMAT = "mc_ros.recording/1"
 
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                "none": CompressionType.NONE, "": CompressionType.NONE}
+_COMPRESSION = {"zstd": "zstd", "lz4": "lz4", "none": "", "": ""}
 
 
 class BagError(ValueError):
@@ -101,6 +99,19 @@ class _Topic:
     qos: list[dict]
     type_hash: str
     count: int = 0
+    yaml_head: str = ""  #: cached metadata.yaml text of topic_metadata (all but the count)
+
+
+def _scalar(text: str) -> str:
+    """A YAML scalar: plain when safe, else double-quoted (JSON strings are valid YAML)."""
+    if text and all(c.isalnum() or c in "_.-/" for c in text) and not text[0] in "-.":
+        return text
+    return json.dumps(text)
+
+
+def _indent(text: str, spaces: int) -> str:
+    pad = " " * spaces
+    return "".join(pad + line + "\n" for line in text.splitlines())
 
 
 def _default_qos() -> list[dict]:
@@ -155,10 +166,10 @@ class BagWriter:
             self._stream = open(self.mcap_path, "xb", buffering=1 << 16)
         except OSError as exc:
             raise RecordingError(self._oserror("cannot create bag", exc)) from None
-        self._mcap = Writer(self._stream, chunk_size=int(chunk_size),
-                            compression=_COMPRESSION[compression])
-        self._guard(self._mcap.start, profile="ros2",
-                    library=f"mc_ros {_package_version()} (rosbag2-compatible MCAP writer)")
+        self._mcap = self._guard(
+            McapStreamWriter, self._stream, compression=_COMPRESSION[compression],
+            chunk_size=int(chunk_size), profile="ros2",
+            library=f"mc_ros {_package_version()} (rosbag2-compatible MCAP writer)")
         if metadata:
             self.add_metadata(MC_ROS_METADATA, metadata)
         self._next_flush = time.monotonic() + self.flush_interval
@@ -210,16 +221,14 @@ class BagWriter:
                     definition = message_definition(msgtype)
                 except MessageDefinitionNotFound as exc:
                     raise RecordingError(f"cannot record {topic}: {exc}") from None
-            schema_id = self._guard(self._mcap.register_schema, name=msgtype,
-                                    encoding="ros2msg", data=definition.encode("utf-8"))
+            schema_id = self._guard(self._mcap.add_schema, msgtype, "ros2msg",
+                                    definition.encode("utf-8"))
             self._schemas[msgtype] = schema_id
         profiles = [dict(p) for p in qos] if qos is not None else _default_qos()
         type_hash = type_description_hash(msgtype)
         channel_id = self._guard(
-            self._mcap.register_channel, topic=topic, message_encoding="cdr",
-            schema_id=schema_id,
-            metadata={"offered_qos_profiles": qos_profiles_yaml(profiles),
-                      "topic_type_hash": type_hash})
+            self._mcap.add_channel, topic, "cdr", schema_id,
+            {"offered_qos_profiles": qos_profiles_yaml(profiles), "topic_type_hash": type_hash})
         info = _Topic(topic, msgtype, channel_id, profiles, type_hash)
         self._topics[topic] = info
         self._by_channel[channel_id] = info
@@ -234,8 +243,8 @@ class BagWriter:
         """Write one message (CDR bytes) with ``log_time`` [ns]; ``publish_time`` defaults to it."""
         info = self._by_channel[topic] if isinstance(topic, int) else self._topics[topic]
         log_time = int(log_time)
-        self._guard(self._mcap.add_message, channel_id=info.channel_id, log_time=log_time,
-                    data=data, publish_time=log_time if publish_time is None else int(publish_time))
+        self._guard(self._mcap.add_message, info.channel_id, log_time, data,
+                    None if publish_time is None else int(publish_time))
         info.count += 1
         self._message_count += 1
         if self._t_min is None or log_time < self._t_min:
@@ -249,30 +258,17 @@ class BagWriter:
                    log_times: Iterable[int]) -> None:
         """Write several messages of one topic (same rules as :meth:`write`)."""
         info = self._by_channel[topic] if isinstance(topic, int) else self._topics[topic]
-        if self._error is not None:
-            raise RecordingError(self._error)
-        add = self._mcap.add_message
-        cid = info.channel_id
-        n = 0
-        lo = hi = None
-        try:
-            for data, t in zip(datas, log_times):
-                t = int(t)
-                add(channel_id=cid, log_time=t, data=data, publish_time=t)
-                n += 1
-                if lo is None or t < lo:
-                    lo = t
-                if hi is None or t > hi:
-                    hi = t
-        except OSError as exc:
-            self._error = self._oserror("writing bag", exc)
-            raise RecordingError(self._error) from None
-        finally:
+        if not isinstance(log_times, (list, tuple)):
+            log_times = [int(t) for t in log_times]
+        if not isinstance(datas, (list, tuple)):
+            datas = list(datas)
+        n = self._guard(self._mcap.add_messages, info.channel_id, datas, log_times)
+        if n:
             info.count += n
             self._message_count += n
-            if lo is not None:
-                self._t_min = lo if self._t_min is None else min(self._t_min, lo)
-                self._t_max = hi if self._t_max is None else max(self._t_max, hi)
+            lo, hi = min(log_times[:n]), max(log_times[:n])
+            self._t_min = lo if self._t_min is None else min(self._t_min, lo)
+            self._t_max = hi if self._t_max is None else max(self._t_max, hi)
         if self.auto_flush and time.monotonic() >= self._next_flush:
             self.flush()
 
@@ -335,8 +331,48 @@ class BagWriter:
             "ros_distro": self.ros_distro,
         }
 
+    def metadata_yaml(self) -> str:
+        """``metadata.yaml`` text (the layout of :meth:`bag_metadata`), built from cached
+        per-topic blocks: it is rewritten every flush, so it must be cheap."""
+        start = self._t_min if self._t_min is not None else 0
+        duration = (self._t_max - self._t_min) if self._t_min is not None else 0
+        rel = self.mcap_path.name
+        parts = [
+            "rosbag2_bagfile_information:\n",
+            f"  version: {ROSBAG2_VERSION}\n",
+            "  storage_identifier: mcap\n",
+            f"  duration:\n    nanoseconds: {int(duration)}\n",
+            f"  starting_time:\n    nanoseconds_since_epoch: {int(start)}\n",
+            f"  message_count: {self._message_count}\n",
+        ]
+        if self._topics:
+            parts.append("  topics_with_message_count:\n")
+            for t in self._topics.values():
+                if not t.yaml_head:
+                    tm = {"name": t.name, "type": t.msgtype, "serialization_format": "cdr",
+                          "offered_qos_profiles": [dict(q) for q in t.qos],
+                          "type_description_hash": t.type_hash}
+                    t.yaml_head = ("    - topic_metadata:\n"
+                                   + _indent(dump_yaml(tm), 8))
+                parts.append(t.yaml_head)
+                parts.append(f"      message_count: {t.count}\n")
+        else:
+            parts.append("  topics_with_message_count: []\n")
+        parts += [
+            "  compression_format: ''\n",
+            "  compression_mode: ''\n",
+            f"  relative_file_paths:\n    - {_scalar(rel)}\n",
+            f"  files:\n    - path: {_scalar(rel)}\n",
+            f"      starting_time:\n        nanoseconds_since_epoch: {int(start)}\n",
+            f"      duration:\n        nanoseconds: {int(duration)}\n",
+            f"      message_count: {self._message_count}\n",
+            "  custom_data: ~\n",
+            f"  ros_distro: {_scalar(self.ros_distro)}\n",
+        ]
+        return "".join(parts)
+
     def _write_metadata_yaml(self) -> None:
-        text = dump_yaml({"rosbag2_bagfile_information": self.bag_metadata()})
+        text = self.metadata_yaml()
         tmp = self.path / ".metadata.yaml.tmp"
         with open(tmp, "w") as f:
             f.write(text)
