@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
+import rclpy.executors
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import (
@@ -213,10 +214,12 @@ class SimNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         tick_rate = float(self.get_parameter("tick_rate").value)
         self._tick_period = 1.0 / min(tick_rate, self._rate)
+        # t0 and the pacing start at the first tick (after a recording has been opened), so
+        # start-up work is not counted as lag
         self._t0 = self.get_clock().now().nanoseconds
         self._stamps = stamp_function(self._t0, self._rate)
         self._pacer = Pacer(self._rate, self._factor)
-        self._pacer.start(time.monotonic())
+        self._started = False
         self._last_tick = None
         if self._factor != 1.0:
             self._ensure_clock_pub()
@@ -417,6 +420,13 @@ class SimNode(Node):
                 self._stop_recording()
 
     def _tick(self) -> None:
+        if not self._started:
+            self._t0 = self.get_clock().now().nanoseconds
+            self._stamps = stamp_function(self._t0, self._rate)
+            self._apply_deferred(time.monotonic())
+            self._started = True
+            self._pacer.start(time.monotonic())
+            return
         now = time.monotonic()
         if self._last_tick is not None:
             self._tick_jitter.append(abs(now - self._last_tick - self._tick_period))
@@ -701,11 +711,21 @@ def main(args: list[str] | None = None) -> int:
     # Our own SIGINT/SIGTERM handling, so that the recording is finished and the node destroyed
     # while the context is still valid, and only then the context is shut down.
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    previous = {sig: signal.signal(sig, _interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
+    stop: list[str] = []
+
+    def request_stop(signum, frame):  # finish the callback in progress, then leave the loop
+        stop.append(signal.Signals(signum).name)
+
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
     try:
         node = SimNode()
-        rclpy.spin(node)
+        executor = rclpy.executors.SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        if stop:
+            node.get_logger().info(f"{stop[0]}: shutting down")
     except ParameterError as exc:
         print(f"sim_node: {exc}", file=sys.stderr)
         return 2
@@ -722,9 +742,6 @@ def main(args: list[str] | None = None) -> int:
             signal.signal(sig, handler)
     return 0
 
-
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
 if __name__ == "__main__":

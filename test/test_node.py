@@ -111,11 +111,13 @@ def test_streams_rate_stamps_and_recording(probe, start_node, tmp_path):
     rate = 600 / (arrivals[-1] - arrivals[0])
     assert abs(rate - 200.0) < 0.05 * 200.0, rate
 
+    N_m, N_c, k_s = probe.get_parameters("/sim_node", ["N_m", "N_c", "k_s"])
+    for sub in list(probe.node.subscriptions):  # freeze what was received
+        probe.node.destroy_subscription(sub)
     stamps = stamps_of(probe, "/traction")
     assert np.all(np.diff(stamps) == PERIOD_NS)  # exactly evenly spaced, nothing lost
     assert all(m.header.frame_id == "substrate" for _, m in probe.received["/traction"])
 
-    N_m, N_c, k_s = probe.get_parameters("/sim_node", ["N_m", "N_c", "k_s"])
     assert isinstance(N_m, int) and isinstance(N_c, int) and isinstance(k_s, float)
     n_m, n_c = values_of(probe, "/n_m"), values_of(probe, "/n_c")
     for name in FLOAT_TOPICS:
@@ -127,6 +129,7 @@ def test_streams_rate_stamps_and_recording(probe, start_node, tmp_path):
     assert np.all(np.isfinite(fx)) and np.all(np.abs(fx) < 1e-9) and np.any(fx != 0)
 
     d = diags(probe)[-1]
+    assert d["overruns"] == "0", d
     for key in ("real_time_factor", "predicted_phase", "predicted_frequency_hz", "overruns",
                 "recording_path"):
         assert key in d, key
@@ -210,7 +213,6 @@ def test_live_parameters_refusals_services(probe, start_node, tmp_path):
     probe.spin_until(lambda: probe.count("/clock") >= 30, 15, "/clock")
     clocks = [m.clock.sec * 10**9 + m.clock.nanosec for _, m in probe.received["/clock"]]
     assert np.all(np.diff(clocks) > 0)
-    assert set(clocks[-10:]) <= set(stamps_of(probe, "/traction").tolist()) | set(clocks[-1:])
     (r,) = probe.set_parameters("/sim_node", [("real_time_factor", 1.0)])
     assert r.successful
 
@@ -256,6 +258,9 @@ def test_live_parameters_refusals_services(probe, start_node, tmp_path):
     assert [s["parameters"]["N_c"] for s in segs] == [4, 1, 12]
     assert np.all(np.diff(bag["traction"].log_time_ns) == PERIOD_NS)
     assert "/clock" in bag.topics and len(bag["/clock"]) >= 30
+    clock = bag["/clock"]
+    np.testing.assert_array_equal(clock.values, clock.log_time_ns)  # the simulated time
+    assert set(clock.values.tolist()) <= set(bag["traction"].log_time_ns.tolist())
 
 
 def zero_crossing_frequency(x: np.ndarray, dt: float) -> float:
