@@ -36,7 +36,8 @@ class Rule:
     min_contrast: float = 4.0
     min_prominence: float = 0.1
     min_cycles: int = 4
-    #: decaying: median cycle amplitude of the last third / first third < this (>= 6 cycles)
+    #: decaying: median cycle amplitude of the last third / first third < this, the middle
+    #: third in between, and log amplitude / cycle number correlation <= -0.8 (>= 6 cycles)
     decay_ratio: float = 0.75
     #: sustained: coherence (band-passed autocorrelation envelope at 5 periods) >= this
     min_coherence: float = 0.4
@@ -230,6 +231,13 @@ def classify_signals(stats: dict[str, SignalStats], sel: dict[str, np.ndarray],
               coherence=_f(x.coherence))
     if not ((x.contrast or 0) >= rule.min_contrast and (x.prominence or 0) >= rule.min_prominence
             and n_cyc >= rule.min_cycles):
+        tail = xv[-max(2, xv.size // 4):]
+        tail_rel = float(np.std(tail)) / abs(float(np.mean(tail))) if np.mean(tail) else math.inf
+        ev["tail_relative_std"] = tail_rel if math.isfinite(tail_rel) else None
+        if tail_rel <= rule.steady_rel_std:
+            ev["reason"] = ("relaxes without oscillating: std of x_c over the last quarter is "
+                            f"{tail_rel:.1e} of its mean (<= {rule.steady_rel_std:g})")
+            return "steady", ev
         ev["reason"] = (f"fluctuating without a spectral peak (contrast {_g(x.contrast)}, "
                         f"prominence {_g(x.prominence)}, {n_cyc} cycles)")
         return "noisy_steady", ev
@@ -239,8 +247,12 @@ def classify_signals(stats: dict[str, SignalStats], sel: dict[str, np.ndarray],
         a0 = float(np.median(x.cycle_amplitudes[:k]))
         a1 = float(np.median(x.cycle_amplitudes[-k:]))
         r = a1 / a0 if a0 > 0 else 1.0
+        am = float(np.median(x.cycle_amplitudes[k:-k])) if n_cyc - 2 * k > 0 else 0.5 * (a0 + a1)
+        la = np.log(np.maximum(x.cycle_amplitudes, 1e-300))
+        corr = float(np.corrcoef(np.arange(n_cyc), la)[0, 1]) if np.std(la) > 0 else 0.0
         ev["amplitude_ratio"] = r
-        if r < rule.decay_ratio:
+        ev["amplitude_trend"] = corr
+        if r < rule.decay_ratio and a1 < am < a0 and corr <= -0.8:
             ev["reason"] = f"cycle amplitude falls to {r:.2f} of its start within the segment"
             return "decaying_oscillation", ev
     # 5. coherent (sustained) or noise-driven and damped

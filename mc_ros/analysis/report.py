@@ -64,18 +64,18 @@ def _mf_cached(key: tuple, span: float):
     from ..dynamics import initial_state, integrate
 
     p = Params.from_mapping(dict(key), ignore=())
-    settle = 6.0
+    settle = 4.0
     s0 = initial_state(p)
-    tr = integrate(p, settle, s0, n_points=int(settle * 400))
+    tr = integrate(p, settle, s0, rtol=1e-7, n_points=int(settle * 200))
     if tr.runaway:
         return tr.t, tr.x_c, tr.n_m
-    tr2 = integrate(p, span, tr.final_state, n_points=max(200, int(span * 400)))
+    tr2 = integrate(p, span, tr.final_state, rtol=1e-7, n_points=max(200, int(span * 400)))
     return tr2.t, tr2.x_c, tr2.n_m
 
 
 def mean_field_reference(p: Params, span: float = 2.0):
     """(t [s], x_c [m], n_m) of the mean-field ODE at ``p`` over ``span`` seconds, after
-    6 s from the perturbed fixed point (the limit cycle, the fixed point, or a runaway)."""
+    4 s from the perturbed fixed point (the limit cycle, the fixed point, or a runaway)."""
     return _mf_cached(_key(p), float(round(span, 3)))
 
 

@@ -254,14 +254,10 @@ def signal_stats(t: np.ndarray, v: np.ndarray, *, keep_psd: bool = False) -> Sig
             cycles = _crossings(b, tt, 0.3 * float(np.std(b)))
         except ValueError:
             b, cycles = None, np.empty(0)
-    if cycles.size >= 4:
-        f_cyc = (cycles.size - 1) / (cycles[-1] - cycles[0])
-        if abs(f_cyc / f_spec - 1) <= 0.25:
-            freq = float(f_cyc)
-    st.frequency_hz = float(freq)
+    f_cyc = (cycles.size - 1) / (cycles[-1] - cycles[0]) if cycles.size >= 4 else None
     # -- amplitude per cycle -----------------------------------------------------------------
     src = v
-    if 10 * freq < 0.95 * nyq:
+    if 10 * freq < 0.95 * nyq and n > 30:
         smooth10 = _filt(_sos("lowpass", 10 * freq, fs, order=4), x)
         resid = float(np.std(x - smooth10))
         st.clean = resid <= 0.02 * st.detrended_std
@@ -269,21 +265,50 @@ def signal_stats(t: np.ndarray, v: np.ndarray, *, keep_psd: bool = False) -> Sig
             src = _filt(_sos("lowpass", 4 * freq, fs, order=4), x) + (slope * tt + icpt)
     else:
         st.clean = True
+    # a clean signal: the mean cycle frequency (exact for a periodic signal); a noisy one:
+    # the spectral peak (cycle counts slip with noise)
+    if st.clean and f_cyc is not None and abs(f_cyc / f_spec - 1) <= 0.05:
+        freq = float(f_cyc)
+    st.frequency_hz = float(freq)
     if cycles.size >= 2:
         edges = np.searchsorted(tt, cycles)
-        amps = np.array([0.5 * float(np.ptp(src[a:b_])) for a, b_ in zip(edges[:-1], edges[1:])
-                         if b_ - a >= 2])
-        st.cycle_times = cycles[:-1][:amps.size] + t[0]
+        keep = [(a, b_) for a, b_ in zip(edges[:-1], edges[1:]) if b_ - a >= 2]
+        amps = np.array([0.5 * float(np.ptp(src[a:b_])) for a, b_ in keep])
+        st.cycle_times = np.array([tt[a] for a, _ in keep]) + t[0]
         st.cycle_amplitudes = amps
-        st.amplitude = float(np.median(amps)) if amps.size else 0.5 * float(np.ptp(src))
+        if st.clean or amps.size < 3:
+            st.amplitude = float(np.median(amps)) if amps.size else 0.5 * float(np.ptp(src))
+        else:
+            st.amplitude = _folded_amplitude(tt, x, cycles, freq)
     else:
         st.amplitude = 0.5 * float(np.ptp(src))
     st.decay_time_s = _decay_time(x, dt)
     if b is not None:
-        lag5 = int(round(COHERENCE_PERIODS / (freq * dt)))
-        if 0 < lag5 <= n // 2:
-            st.coherence = float(_acf_envelope(b, lag5)[lag5])
+        per = 1.0 / (freq * dt)  # samples per period
+        hi5 = int(round((COHERENCE_PERIODS + 0.5) * per))
+        if hi5 <= n // 2 and per >= 2:
+            env = _acf_envelope(b, hi5)
+            early = env[int(round(0.5 * per)):int(round(1.5 * per)) + 1]
+            late = env[int(round((COHERENCE_PERIODS - 0.5) * per)):hi5 + 1]
+            if early.size and late.size and np.mean(early) > 0:
+                st.coherence = float(min(np.mean(late) / np.mean(early), 1.0))
     return st
+
+
+def _folded_amplitude(tt: np.ndarray, x: np.ndarray, cycles: np.ndarray, freq: float,
+                      bins: int = 64) -> float:
+    """Half the peak-to-peak range of the median cycle: each cycle (between consecutive
+    crossings, lasting 0.7 to 1.3 periods) resampled to ``bins`` phases, median over cycles."""
+    period = 1.0 / freq
+    phase = np.arange(bins) / bins
+    rows = []
+    for c0, c1 in zip(cycles[:-1], cycles[1:]):
+        if 0.7 * period <= c1 - c0 <= 1.3 * period:
+            rows.append(np.interp(c0 + phase * (c1 - c0), tt, x))
+    if len(rows) < 3:
+        return 0.5 * float(np.ptp(x))
+    wave = np.median(np.asarray(rows), axis=0)
+    return 0.5 * float(np.ptp(wave))
 
 
 def _decay_time(x: np.ndarray, dt: float) -> float | None:
