@@ -17,10 +17,11 @@ Definitions (all on the analysed stretch, after the transient):
 * ``prominence``: the fraction of the detrended signal's power (Welch, f > 0) within
   +-max(2 bins, 10 % of f) of that peak; 1 for a pure sinusoid, about 2 w / (fs / 2) for
   white noise.
-* ``amplitude``: half the peak-to-peak range per cycle, median over the cycles; taken on the
-  raw signal when it is clean (the part above 10 f is < 2 % of its standard deviation),
-  otherwise on the signal low-passed at 4 f. Without cycles, half the peak-to-peak range of
-  the whole stretch.
+* ``amplitude``: half the peak-to-peak range per cycle of the detrended signal, median over
+  the cycles, when the signal is clean (the part above 10 f is < 2 % of its standard
+  deviation); otherwise (noisy) half the peak-to-peak range of the median cycle (cycles
+  resampled to 64 phases, median over cycles per phase). Without cycles, half the
+  peak-to-peak range of the whole detrended stretch (of the raw one below 8 samples).
 * ``decay_time_s``: lag at which the envelope (|Hilbert transform|) of the autocorrelation
   (unbiased, of the detrended signal, lags up to 0.4 of the stretch) first falls below 1/e;
   if it never does, the extrapolation of an exponential fit of the envelope (so values longer
@@ -208,7 +209,7 @@ def signal_stats(t: np.ndarray, v: np.ndarray, *, keep_psd: bool = False) -> Sig
     st.detrended_std = float(np.std(x))
     scale = max(abs(st.mean), float(np.max(np.abs(v))))
     if not st.detrended_std > 1e-12 * scale or st.detrended_std == 0.0:
-        st.amplitude = 0.5 * float(np.ptp(v))
+        st.amplitude = 0.5 * float(np.ptp(x))
         st.prominence = 0.0
         return st
     # -- spectrum --------------------------------------------------------------------------
@@ -229,7 +230,7 @@ def signal_stats(t: np.ndarray, v: np.ndarray, *, keep_psd: bool = False) -> Sig
             i_peak = int(cand[np.argmax(Ps[cand])])
     if i_peak is None:
         st.prominence = 0.0
-        st.amplitude = 0.5 * float(np.ptp(v))
+        st.amplitude = 0.5 * float(np.ptp(x))
         st.decay_time_s = _decay_time(x, dt)
         return st
     f_spec = _parabolic_peak(f, P, i_peak)
@@ -256,13 +257,13 @@ def signal_stats(t: np.ndarray, v: np.ndarray, *, keep_psd: bool = False) -> Sig
             b, cycles = None, np.empty(0)
     f_cyc = (cycles.size - 1) / (cycles[-1] - cycles[0]) if cycles.size >= 4 else None
     # -- amplitude per cycle -----------------------------------------------------------------
-    src = v
+    src = x
     if 10 * freq < 0.95 * nyq and n > 30:
         smooth10 = _filt(_sos("lowpass", 10 * freq, fs, order=4), x)
         resid = float(np.std(x - smooth10))
         st.clean = resid <= 0.02 * st.detrended_std
         if not st.clean and 4 * freq < 0.95 * nyq:
-            src = _filt(_sos("lowpass", 4 * freq, fs, order=4), x) + (slope * tt + icpt)
+            src = _filt(_sos("lowpass", 4 * freq, fs, order=4), x)
     else:
         st.clean = True
     # a clean signal: the mean cycle frequency (exact for a periodic signal); a noisy one:
