@@ -1,0 +1,439 @@
+"""Numba kernel of the paper's per-molecule stochastic motor-clutch model (no ROS import).
+
+The model (Methods, "Stochastic simulation of motor-clutch system"; docs/kernel.md gives it
+equation by equation):
+
+* ``N_m`` motors, free or attached. A free motor attaches at rate ``omega_a`` with extension
+  ``y_i = 0``. An attached motor steps ``y_i -> y_i + sigma`` at rate ``v_m(kappa_m y_i)/sigma``
+  below stall (Eq. 2: ``v_u`` for f <= 0, ``v_u (1 - f/f_s)`` for 0 < f <= f_s) and
+  ``y_i -> y_i - sigma`` at rate ``v_b/sigma`` above stall (``v_b`` is a magnitude); it
+  detaches at ``omega_d0 exp(kappa_m |y_i| / f_d)``.
+* ``N_c`` clutches, free or attached. A free clutch attaches at ``k_on`` with ``x_i = 0``; an
+  attached one detaches at ``k_off exp(kappa_c |x_i| / F_b)``.
+* The filament position X: ``Gamma dX = F dt + sqrt(2 Gamma kBT) dW`` with
+  ``F = -sum kappa_m y_i - sum kappa_c x_i``; every attached ``y_i`` and ``x_i`` moves by dX.
+
+Algorithm (exact mechanics, frozen rates). Between two consecutive "stops" the set of attached
+molecules is fixed, so the filament is an Ornstein-Uhlenbeck process with stiffness
+``K = n_m kappa_m + n_c kappa_c`` and is advanced *exactly*::
+
+    u(dt) = (F/K) (1 - a) + sqrt(kBT/K (1 - a^2)) xi,   a = exp(-K dt / Gamma)
+    u(dt) = sqrt(2 kBT dt / Gamma) xi                      (K = 0)
+
+At each stop all rates are evaluated at the current extensions and frozen; the waiting time to
+the next event is drawn from the total rate (Gillespie). The stop is the earliest of that event,
+``max_step`` after the previous stop, and the next sample time; the exponential's memorylessness
+makes discarding the unused waiting time exact for piecewise-constant rates. The only
+approximation is that the rates (which depend on the extensions, which move with the filament)
+are held constant for at most ``max_step``: the scheme is first order in ``max_step`` and
+converges to the paper's continuous-time model as ``max_step -> 0`` (test_kernel_convergence).
+
+Molecules are identical, so attached molecules are stored compactly: the first ``n_m`` entries
+of ``bm`` are the anchors of the attached motors (``y_i = X - bm[i]``), likewise ``ac`` for
+clutches (``x_i = X - ac[j]``). Moving the filament is then O(1); the rate pass is
+O(n_m + n_c) per stop. The filament coordinate is re-based (anchors shifted by X, X -> 0, which
+leaves every ``X - b`` bit-identical) whenever |X| > 100 nm so that precision never degrades.
+
+Exponents of the load-dependent rates are clipped at :data:`EXP_CAP` (a lifetime below
+1e-20 s, i.e. immediate rupture), so runaway extensions give finite numbers: the molecule
+ruptures at the next stop and, for clutches, rebinds later at zero extension.
+
+Random numbers come from a ``numpy.random.Generator`` passed in, whose ``bit_generator.state``
+is saved and restored by :mod:`mc_ros.simulator` for exact reproduction.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "EXP_CAP", "PAR", "IST", "FST", "OUT", "pack_params", "new_state", "run_segments",
+    "step_rate", "motor_renewal_clamped",
+]
+
+#: Cap on the exponents kappa |extension| / force-scale of the detachment rates.
+EXP_CAP = 50.0
+
+#: Layout of the float64 parameter vector ``par`` (SI units).
+PAR = {name: i for i, name in enumerate((
+    "v_u", "v_b", "omega_a", "omega_d0", "k_on", "k_off", "f_s", "f_d", "F_b", "kappa_m",
+    "kappa_c", "Gamma", "kBT", "sigma", "max_step", "clamped",
+))}
+
+#: Layout of the int64 state vector ``ist``: counts, totals, then per-call counters.
+IST = {name: i for i, name in enumerate((
+    "n_m", "n_c", "N_m", "N_c",
+    "motor_attach", "motor_detach", "step_forward", "step_back", "clutch_attach",
+    "clutch_detach", "clipped", "stops",
+))}
+
+#: Layout of the float64 state vector ``fst``.
+FST = {name: i for i, name in enumerate((
+    "X", "X_offset", "int_F_motor", "int_F_clutch", "time_no_clutch", "time",
+))}
+
+#: Columns of the sample output array written by :func:`run_segments`.
+OUT = {name: i for i, name in enumerate((
+    "n_m", "n_c", "y", "x_c", "traction", "filament_position",
+))}
+
+_N_IST = len(IST)
+_N_FST = len(FST)
+_REBASE = 1.0e-7  # [m]
+_G_CAP = math.exp(EXP_CAP)
+_Q_LIMIT = 600.0  # |c b| above which anchor factors would overflow: use exp directly
+
+
+def pack_params(p, max_step: float, clamped: bool = False) -> np.ndarray:
+    """The kernel's parameter vector from a :class:`mc_ros.params.Params` (SI)."""
+    par = np.zeros(len(PAR))
+    for name, i in PAR.items():
+        if name == "max_step":
+            par[i] = float(max_step)
+        elif name == "clamped":
+            par[i] = 1.0 if clamped else 0.0
+        else:
+            par[i] = float(getattr(p, name))
+    return par
+
+
+def new_state(N_m: int, N_c: int, clutches_bound: bool = False):
+    """Fresh state arrays ``(bm, ac, ist, fst)``: everything free, filament at 0.
+
+    ``clutches_bound=True`` starts with every clutch attached at zero extension.
+    """
+    bm = np.zeros(int(N_m))
+    ac = np.zeros(int(N_c))
+    ist = np.zeros(_N_IST, dtype=np.int64)
+    fst = np.zeros(_N_FST)
+    ist[IST["N_m"]] = int(N_m)
+    ist[IST["N_c"]] = int(N_c)
+    if clutches_bound:
+        ist[IST["n_c"]] = int(N_c)
+    return bm, ac, ist, fst
+
+
+@njit(cache=True, inline="always")
+def step_rate(y, kappa_m, f_s, v_u, v_b, sigma):
+    """Signed stepping rate of a motor with extension y: > 0 forward (+sigma), < 0 backward.
+
+    Eq. 2 with the load f = kappa_m y: v_u for f <= 0, v_u (1 - f/f_s) for 0 < f <= f_s,
+    and a back step (-sigma) at rate v_b/sigma for f > f_s.
+    """
+    f = kappa_m * y
+    if f <= 0.0:
+        return v_u / sigma
+    if f <= f_s:
+        return v_u * (1.0 - f / f_s) / sigma
+    return -v_b / sigma
+
+
+@njit(cache=True, inline="always")
+def _anchor_factors(b, c, qp, qn, i):
+    """qp[i] = exp(-c b), qn[i] = exp(c b): exp(c|X - b|) = exp(+-c X) * q. Sentinel -1 if huge."""
+    z = c * b
+    if abs(z) > _Q_LIMIT:
+        qp[i] = -1.0
+        qn[i] = -1.0
+    else:
+        qp[i] = math.exp(-z)
+        qn[i] = math.exp(z)
+
+
+@njit(cache=True, inline="always")
+def _load_factor(y, c, ep, en, qp, qn, i):
+    """exp(min(c |y|, EXP_CAP)) for y = X - b[i], from the anchor factors; also a clip flag."""
+    q = qp[i]
+    if q < 0.0:
+        e = c * abs(y)
+        if e > EXP_CAP:
+            return _G_CAP, 1
+        return math.exp(e), 0
+    # exp(c|y|) = max(exp(c y), exp(-c y)): branch-free on the sign of y
+    g = max(ep * q, en * qn[i])
+    if g > _G_CAP:
+        return _G_CAP, 1
+    return g, 0
+
+
+@njit(cache=True)
+def run_segments(rng, par, bm, ac, ist, fst, seg, rec, out, rate_d, rate_s, rate_c,
+                 qp_m, qn_m, qp_c, qn_c):
+    """Simulate consecutive segments of durations ``seg`` [s].
+
+    At the end of segment s with ``rec[s]`` true, a sample row (columns :data:`OUT`) is written
+    to the next row of ``out``. ``rate_d``, ``rate_s``, ``qp_m``, ``qn_m`` (size >= N_m) and
+    ``rate_c``, ``qp_c``, ``qn_c`` (size >= N_c) are scratch arrays. State arrays are updated in
+    place. Returns the number of rows written.
+
+    The load factors exp(c |X - b|) are evaluated as exp(+-c X) * exp(-+c b): two exponentials
+    per stop instead of one per molecule (the anchor factors are computed exactly from the
+    anchors at attachment, at each step, at the start of the call and after each re-base).
+    """
+    v_u = par[0]
+    v_b = par[1]
+    omega_a = par[2]
+    omega_d0 = par[3]
+    k_on = par[4]
+    k_off = par[5]
+    f_s = par[6]
+    f_d = par[7]
+    F_b = par[8]
+    kappa_m = par[9]
+    kappa_c = par[10]
+    Gamma = par[11]
+    kBT = par[12]
+    sigma = par[13]
+    max_step = par[14]
+    clamped = par[15] != 0.0
+
+    c_m = kappa_m / f_d
+    c_c = kappa_c / F_b
+    diff = math.sqrt(2.0 * kBT / Gamma)
+    fwd0 = v_u / sigma
+    slope = v_u / (sigma * f_s)
+    back = -v_b / sigma
+
+    n_m = ist[0]
+    n_c = ist[1]
+    N_m = ist[2]
+    N_c = ist[3]
+    X = fst[0]
+    for i in range(n_m):
+        _anchor_factors(bm[i], c_m, qp_m, qn_m, i)
+    for j in range(n_c):
+        _anchor_factors(ac[j], c_c, qp_c, qn_c, j)
+
+    c_ma = 0
+    c_md = 0
+    c_sf = 0
+    c_sb = 0
+    c_ca = 0
+    c_cd = 0
+    c_clip = 0
+    c_stop = 0
+    int_fm = 0.0
+    int_fc = 0.0
+    t_noc = 0.0
+    t_tot = 0.0
+
+    irow = 0
+    for s in range(seg.shape[0]):
+        remaining = seg[s]
+        while remaining > 0.0:
+            c_stop += 1
+            # ---- rates at the current extensions (frozen until the next stop) ----------
+            r_md = 0.0
+            r_ms = 0.0
+            sy = 0.0
+            if n_m > 0:
+                ep = math.exp(c_m * X)
+                en = 1.0 / ep
+                for i in range(n_m):
+                    y = X - bm[i]
+                    sy += y
+                    g, cl = _load_factor(y, c_m, ep, en, qp_m, qn_m, i)
+                    c_clip += cl
+                    d = omega_d0 * g
+                    rate_d[i] = d
+                    r_md += d
+                    f = kappa_m * y
+                    r = fwd0 - slope * max(f, 0.0)
+                    if f > f_s:
+                        r = back
+                    rate_s[i] = r
+                    r_ms += abs(r)
+            r_cd = 0.0
+            sx = 0.0
+            if n_c > 0:
+                ep = math.exp(c_c * X)
+                en = 1.0 / ep
+                for j in range(n_c):
+                    x = X - ac[j]
+                    sx += x
+                    g, cl = _load_factor(x, c_c, ep, en, qp_c, qn_c, j)
+                    c_clip += cl
+                    k = k_off * g
+                    rate_c[j] = k
+                    r_cd += k
+            r_ma = omega_a * (N_m - n_m)
+            r_ca = k_on * (N_c - n_c)
+            total = r_ma + r_md + r_ms + r_ca + r_cd
+
+            dt = remaining
+            if max_step < dt:
+                dt = max_step
+            fire = False
+            if total > 0.0:
+                tau = rng.standard_exponential() / total
+                if tau < dt:
+                    dt = tau
+                    fire = True
+
+            # ---- exact Ornstein-Uhlenbeck move of the filament over dt -----------------
+            f_m = -kappa_m * sy
+            f_c = -kappa_c * sx
+            int_fm += f_m * dt
+            int_fc += f_c * dt
+            if n_c == 0:
+                t_noc += dt
+            t_tot += dt
+            if not clamped:
+                stiff = kappa_m * n_m + kappa_c * n_c
+                xi = rng.standard_normal()
+                if stiff > 0.0:
+                    oma = -math.expm1(-stiff * dt / Gamma)  # 1 - a
+                    X += ((f_m + f_c) / stiff * oma
+                          + math.sqrt(kBT / stiff * oma * (2.0 - oma)) * xi)
+                else:
+                    X += diff * math.sqrt(dt) * xi
+
+            if fire:
+                remaining -= dt
+            elif dt == remaining:
+                remaining = 0.0
+            else:
+                remaining -= dt
+
+            # ---- the event ----------------------------------------------------------------
+            if fire:
+                u = rng.random() * total
+                if u < r_ma:
+                    bm[n_m] = X
+                    _anchor_factors(X, c_m, qp_m, qn_m, n_m)
+                    n_m += 1
+                    c_ma += 1
+                else:
+                    u -= r_ma
+                    if u < r_md:
+                        i = n_m - 1
+                        acc = 0.0
+                        for q in range(n_m):
+                            acc += rate_d[q]
+                            if u < acc:
+                                i = q
+                                break
+                        n_m -= 1
+                        bm[i] = bm[n_m]
+                        qp_m[i] = qp_m[n_m]
+                        qn_m[i] = qn_m[n_m]
+                        c_md += 1
+                    else:
+                        u -= r_md
+                        if u < r_ms:
+                            i = n_m - 1
+                            acc = 0.0
+                            for q in range(n_m):
+                                acc += abs(rate_s[q])
+                                if u < acc:
+                                    i = q
+                                    break
+                            if rate_s[i] > 0.0:
+                                bm[i] -= sigma
+                                c_sf += 1
+                            else:
+                                bm[i] += sigma
+                                c_sb += 1
+                            _anchor_factors(bm[i], c_m, qp_m, qn_m, i)
+                        else:
+                            u -= r_ms
+                            if r_ca > 0.0 and (u < r_ca or r_cd == 0.0):
+                                ac[n_c] = X
+                                _anchor_factors(X, c_c, qp_c, qn_c, n_c)
+                                n_c += 1
+                                c_ca += 1
+                            elif r_cd > 0.0:
+                                u -= r_ca
+                                j = n_c - 1
+                                acc = 0.0
+                                for q in range(n_c):
+                                    acc += rate_c[q]
+                                    if u < acc:
+                                        j = q
+                                        break
+                                n_c -= 1
+                                ac[j] = ac[n_c]
+                                qp_c[j] = qp_c[n_c]
+                                qn_c[j] = qn_c[n_c]
+                                c_cd += 1
+
+            # ---- keep the filament coordinate small (every X - anchor stays bit-exact) -----
+            if abs(X) > _REBASE:
+                for i in range(n_m):
+                    bm[i] -= X
+                    _anchor_factors(bm[i], c_m, qp_m, qn_m, i)
+                for j in range(n_c):
+                    ac[j] -= X
+                    _anchor_factors(ac[j], c_c, qp_c, qn_c, j)
+                fst[1] += X
+                X = 0.0
+
+        if rec[s]:
+            sy = 0.0
+            for i in range(n_m):
+                sy += X - bm[i]
+            sx = 0.0
+            for j in range(n_c):
+                sx += X - ac[j]
+            out[irow, 0] = n_m
+            out[irow, 1] = n_c
+            out[irow, 2] = sy / n_m if n_m > 0 else 0.0
+            out[irow, 3] = sx / n_c if n_c > 0 else 0.0
+            out[irow, 4] = kappa_c * sx
+            out[irow, 5] = fst[1] + X
+            irow += 1
+
+    ist[0] = n_m
+    ist[1] = n_c
+    ist[4] += c_ma
+    ist[5] += c_md
+    ist[6] += c_sf
+    ist[7] += c_sb
+    ist[8] += c_ca
+    ist[9] += c_cd
+    ist[10] += c_clip
+    ist[11] += c_stop
+    fst[0] = X
+    fst[2] += int_fm
+    fst[3] += int_fc
+    fst[4] += t_noc
+    fst[5] += t_tot
+    return irow
+
+
+def motor_renewal_clamped(p, k_max: int = 400):
+    """Exact single-motor statistics with the filament clamped (no filament motion).
+
+    A motor attaches at y = 0 and walks on the lattice y = k sigma (k >= 0 can only be left
+    to k - 1 above stall); it leaves state k at the step rate |v_m| / sigma of Eq. 2 or detaches
+    at omega_d0 exp(kappa_m k sigma / f_d). Solving the absorbing chain for the expected
+    time T_k spent in each state gives the mean attached lifetime L = sum T_k and the mean
+    extension over the attached time, sum k sigma T_k / L. Attached/free is then an
+    alternating renewal process, so each motor is attached with probability
+    omega_a L / (1 + omega_a L) and n_m is exactly Binomial(N_m, that).
+
+    Returns ``(L [s], mean y [m], attached probability)``.
+    """
+    k = np.arange(k_max + 1)
+    y = k * p.sigma
+    f = p.kappa_m * y
+    fwd = np.where(f <= 0, p.v_u, np.where(f <= p.f_s, p.v_u * (1 - f / p.f_s), 0.0)) / p.sigma
+    back = np.where(f > p.f_s, p.v_b, 0.0) / p.sigma
+    det = p.omega_d0 * np.exp(np.minimum(p.kappa_m * np.abs(y) / p.f_d, EXP_CAP))
+    out = fwd + back + det
+    # Expected occupation times T solve T (diag(out) - P) = e_0 with the jump rates P.
+    A = np.diag(out)
+    for i in range(k_max):
+        A[i, i + 1] -= fwd[i]
+    for i in range(1, k_max + 1):
+        A[i, i - 1] -= back[i]
+    e0 = np.zeros(k_max + 1)
+    e0[0] = 1.0
+    T = np.linalg.solve(A.T, e0)
+    L = float(T.sum())
+    ybar = float((y * T).sum() / L)
+    q = p.omega_a * L / (1.0 + p.omega_a * L)
+    return L, ybar, q

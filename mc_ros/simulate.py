@@ -1,0 +1,335 @@
+"""``mc_simulate``: batch runs of the motor-clutch simulators (no ROS needed).
+
+Examples::
+
+    mc_simulate --duration 60 --out run.npz                       # Table 1 defaults
+    mc_simulate N_c=10 v_u=6.17e-7 --duration 30 --out run.csv    # overrides in SI units
+    mc_simulate --params-file stochastic_cycles --duration 120 --out cycles.npz
+    mc_simulate --model meanfield N_c=4 --duration 5 --out lc.npz
+    python -m mc_ros.simulate --help
+
+Outputs, chosen by the extension of ``--out``:
+
+* ``.npz``: arrays ``t`` [s], ``k``, ``n_m``, ``n_c``, ``x_c`` [m], ``y`` [m], ``traction`` [N],
+  ``substrate_displacement`` [m], ``filament_position`` [m]; the parameters as ``param_<name>``
+  (SI) and ``params_json``; ``model``, ``seed``, ``sample_period``, ``events``.
+* ``.csv``: one header line with units, then one row per sample.
+* ``.mcap``: a rosbag2-style bag directory (the path without ``.mcap``) written with
+  :mod:`mc_ros.recording` exactly as sim_node records it (a clear error if that module cannot
+  be imported).
+
+Writers are looked up in :data:`WRITERS` (extension -> factory(path, run_info) returning an
+object with ``write(samples)`` and ``close()``), so a new format is a few lines.
+Errors in the input are reported as one line on stderr with exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .params import PARAM_SPECS, ParameterError, Params, load_params
+from .simulator import (DEFAULT_MAX_STEP, DEFAULT_SAMPLE_PERIOD, SAMPLE_FIELDS, Samples,
+                        make_simulator)
+
+__all__ = ["main", "WRITERS", "SimulateError", "run"]
+
+UNITS = {"t": "s", "k": "1", "n_m": "1", "n_c": "1", "x_c": "m", "y": "m", "traction": "N",
+         "substrate_displacement": "m", "filament_position": "m"}
+
+
+class SimulateError(Exception):
+    """Bad command-line input; the message is printed as one line."""
+
+
+# ---------------------------------------------------------------------------------------------
+# Writers
+# ---------------------------------------------------------------------------------------------
+
+class NpzWriter:
+    """Collects the samples and writes one compressed ``.npz`` at close."""
+
+    def __init__(self, path: Path, info: dict):
+        self.path, self.info, self.parts = path, info, []
+
+    def write(self, s: Samples) -> None:
+        self.parts.append(s)
+
+    def close(self) -> None:
+        s = Samples.concatenate(self.parts)
+        p: Params = self.info["params"]
+        extra = {f"param_{k}": np.float64(v) for k, v in p.to_dict().items()}
+        np.savez_compressed(
+            self.path, **s.as_dict(), **extra,
+            params_json=np.array(json.dumps(self.info["params_si"])),
+            model=np.array(self.info["model"]), seed=np.int64(self.info["seed"]),
+            sample_period=np.float64(self.info["sample_period"]),
+            events=np.array(s.events, dtype=str),
+        )
+
+
+class CsvWriter:
+    """Streams rows to a CSV file with a header line carrying the units."""
+
+    def __init__(self, path: Path, info: dict):
+        self.f = open(path, "w", newline="")
+        self.f.write(",".join(f"{n} [{UNITS[n]}]" if UNITS[n] != "1" else n
+                              for n in SAMPLE_FIELDS) + "\n")
+
+    def write(self, s: Samples) -> None:
+        cols = [getattr(s, n) for n in SAMPLE_FIELDS]
+        for row in zip(*cols):
+            self.f.write(",".join(str(int(v)) if i == 1 else repr(float(v))
+                                  for i, v in enumerate(row)) + "\n")
+
+    def close(self) -> None:
+        self.f.close()
+
+
+class McapWriter:
+    """A rosbag2-style bag (directory ``PATH`` without ``.mcap``) as sim_node records it.
+
+    Uses :mod:`mc_ros.recording` (``BagWriter`` + ``SampleBagWriter``); the bag directory is
+    the ``--out`` path with the ``.mcap`` suffix removed, holding ``<name>_0.mcap`` and
+    ``metadata.yaml``.
+    """
+
+    def __init__(self, path: Path, info: dict):
+        try:
+            from .recording import BagWriter, RecordingError, mc_ros_metadata
+            from .recording.samples import SAMPLE_TOPICS, SampleBagWriter, resolve_topic
+        except ImportError as exc:
+            raise SimulateError(
+                f"--out {path.name}: writing .mcap needs mc_ros.recording, which cannot be "
+                f"imported ({exc}); use .npz or .csv") from None
+        self._error = RecordingError
+        bag = path.with_suffix("")
+        rate = 1.0 / info["sample_period"]
+        topics = {name: resolve_topic("/", name) for name in SAMPLE_TOPICS}
+        meta = mc_ros_metadata(info["params"], seed=info["seed"], model=info["model"],
+                               topics=topics, stamp_origin_ns=0, publish_rate=rate,
+                               sample_period=info["sample_period"], writer="mc_simulate")
+        try:
+            self.bag = BagWriter(bag, metadata=meta)
+        except RecordingError as exc:
+            raise SimulateError(f"--out {str(path)!r}: {exc}") from None
+        self.samples = SampleBagWriter(self.bag, publish_rate=rate)
+
+    def write(self, s: Samples) -> None:
+        self.samples.write(s)
+
+    def close(self) -> None:
+        self.bag.close()
+
+
+#: Output formats by file extension: factory(path, info) -> writer with write(samples), close().
+WRITERS = {".npz": NpzWriter, ".csv": CsvWriter, ".mcap": McapWriter}
+
+
+# ---------------------------------------------------------------------------------------------
+# Progress bar
+# ---------------------------------------------------------------------------------------------
+
+class Progress:
+    """A one-line progress bar on stderr (shown after ``delay`` seconds of wall time)."""
+
+    def __init__(self, total: float, mode: str = "auto", delay: float = 1.0, stream=None):
+        self.total, self.stream = total, stream or sys.stderr
+        self.enabled = mode == "always" or (mode == "auto" and self.stream.isatty())
+        self.delay = 0.0 if mode == "always" else delay
+        self.t0 = time.monotonic()
+        self.shown = False
+        self.last = 0.0
+
+    def update(self, done: float) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if now - self.t0 < self.delay or (now - self.last < 0.2 and done < self.total):
+            return
+        self.last = now
+        frac = min(done / self.total, 1.0) if self.total > 0 else 1.0
+        el = now - self.t0
+        eta = el * (1 - frac) / frac if frac > 0 else float("inf")
+        bar = "#" * int(30 * frac)
+        self.stream.write(f"\r[{bar:<30s}] {100 * frac:5.1f}% {done:.1f}/{self.total:g} s "
+                          f"simulated, {el:.0f} s elapsed, ETA {eta:.0f} s ")
+        self.stream.flush()
+        self.shown = True
+
+    def close(self) -> None:
+        if self.shown:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+# ---------------------------------------------------------------------------------------------
+# Command line
+# ---------------------------------------------------------------------------------------------
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit status 2
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _positive(name):
+    def conv(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} {text!r} is not a number") from None
+        if not (math.isfinite(v) and v > 0):
+            raise argparse.ArgumentTypeError(f"{name} must be a positive number, got {text!r}")
+        return v
+    return conv
+
+
+def _seed(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed {text!r} is not an integer") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"seed must be >= 0, got {v}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    units = ", ".join(f"{s.name} [{s.unit}]" for s in PARAM_SPECS.values())
+    ap = _Parser(
+        prog="mc_simulate",
+        description="Simulate the motor-clutch model (stochastic per-molecule kernel or "
+                    "mean-field ODE) and write the samples. All values in SI units.",
+        epilog=f"Parameters and their SI units: {units}. Outputs: t [s], n_m, n_c (counts), "
+               "x_c, y [m] (mean extensions; x_c < 0 when the filament pulls retrograde), "
+               "traction [N] (sum of clutch forces, signed), substrate_displacement [m] "
+               "(traction / k_s), filament_position [m].",
+    )
+    ap.add_argument("overrides", nargs="*", metavar="name=value",
+                    help="parameter override in SI units, e.g. N_c=10 v_u=6.17e-7 (m/s)")
+    ap.add_argument("--params-file", metavar="PATH|PRESET",
+                    help="ROS 2 parameter YAML file or preset name from config/ "
+                         "(e.g. stochastic_cycles)")
+    ap.add_argument("--duration", type=_positive("duration"), default=10.0, metavar="S",
+                    help="simulated time [s] (default 10)")
+    ap.add_argument("--sample-period", type=_positive("sample period"), default=None,
+                    metavar="S", help=f"time between samples [s] (default "
+                                      f"{DEFAULT_SAMPLE_PERIOD}, i.e. 200 Hz)")
+    ap.add_argument("--seed", type=_seed, default=None, help="random seed (default 0)")
+    ap.add_argument("--model", choices=("stochastic", "meanfield"), default=None,
+                    help="stochastic per-molecule kernel (default) or mean-field ODE")
+    ap.add_argument("--max-step", type=_positive("max step"), default=DEFAULT_MAX_STEP,
+                    metavar="S", help="stochastic accuracy setting: longest time the rates are "
+                                      f"held constant [s] (default {DEFAULT_MAX_STEP:g})")
+    ap.add_argument("--law", choices=("linear", "piecewise"), default=None,
+                    help="mean-field force-velocity law (default linear, Appendix A)")
+    ap.add_argument("--out", metavar="PATH",
+                    help="output file: .npz, .csv (or .mcap with mc_ros.recording); "
+                         "without it only a summary is printed")
+    ap.add_argument("--progress", choices=("auto", "always", "never"), default="auto",
+                    help="progress bar on stderr (auto: when stderr is a terminal and the run "
+                         "takes more than a second)")
+    return ap
+
+
+def run(args) -> dict:
+    """Run from parsed arguments; returns a summary dict. Raises SimulateError/ParameterError."""
+    params, extra = load_params(args.params_file, args.overrides)
+    model = args.model or str(extra.get("model", "stochastic"))
+    if model not in ("stochastic", "meanfield"):
+        raise SimulateError(f"model {model!r} from the parameter file: expected stochastic "
+                            "or meanfield")
+    seed = args.seed if args.seed is not None else int(extra.get("seed", 0))
+    if args.sample_period is not None:
+        sp = args.sample_period
+    elif "sample_period" in extra:
+        sp = float(extra["sample_period"])
+    elif "publish_rate" in extra:
+        sp = 1.0 / float(extra["publish_rate"])
+    else:
+        sp = DEFAULT_SAMPLE_PERIOD
+    options = {}
+    if model == "stochastic":
+        options["max_step"] = args.max_step
+    else:
+        options["law"] = args.law or str(extra.get("force_velocity", "linear"))
+
+    writer = None
+    out = Path(args.out) if args.out else None
+    if out is not None:
+        factory = WRITERS.get(out.suffix.lower())
+        if factory is None:
+            raise SimulateError(f"--out {args.out!r}: unknown extension {out.suffix!r}; "
+                                f"use one of {', '.join(WRITERS)}")
+        if not out.parent.is_dir():
+            raise SimulateError(f"--out {args.out!r}: directory {str(out.parent)!r} "
+                                "does not exist")
+    sim = make_simulator(model, params, seed=seed, sample_period=sp, **options)
+    info = {"params": params, "params_si": params.to_dict(), "model": model, "seed": seed,
+            "sample_period": sp, "duration": args.duration, "options": options}
+    if out is not None:
+        try:
+            writer = factory(out, info)
+        except OSError as exc:
+            raise SimulateError(f"--out {args.out!r}: cannot write: {exc.strerror}") from None
+
+    n_total = int(math.floor(args.duration / sp + 1e-9))
+    chunk = max(1, int(round(1.0 / sp)))  # ~1 s of samples per call
+    prog = Progress(args.duration, args.progress)
+    acc = {"n_m": 0.0, "n_c": 0.0, "traction": 0.0, "y": 0.0, "x_c": 0.0}
+    n_done = 0
+    events: list[str] = []
+    try:
+        while n_done < n_total:
+            n = min(chunk, n_total - n_done)
+            s = sim.advance_samples(n)
+            n_done += n
+            for key in acc:
+                acc[key] += float(np.sum(getattr(s, key)))
+            events += s.events
+            if writer is not None:
+                writer.write(s)
+            prog.update(sim.t)
+        rest = args.duration - sim.t
+        if rest > 1e-9 * sp:
+            sim.advance(rest)
+        prog.update(args.duration)
+    finally:
+        prog.close()
+        if writer is not None:
+            writer.close()
+    means = {k: v / n_done for k, v in acc.items()} if n_done else {}
+    return {"model": model, "samples": n_done, "t_end": sim.t, "regime": sim.regime,
+            "means": means, "events": events, "out": str(out) if out else None}
+
+
+def main(argv=None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        summary = run(args)
+    except (ParameterError, SimulateError) as exc:
+        print(f"mc_simulate: error: {exc}", file=sys.stderr)
+        return 2
+    m = summary["means"]
+    line = (f"{summary['model']}: {summary['samples']} samples to t = {summary['t_end']:g} s, "
+            f"regime {summary['regime']}")
+    if m:
+        line += (f"; means n_m {m['n_m']:.4g}, n_c {m['n_c']:.4g}, y {m['y'] * 1e9:.4g} nm, "
+                 f"x_c {m['x_c'] * 1e9:.4g} nm, traction {m['traction'] * 1e12:.4g} pN")
+    if summary["out"]:
+        line += f" -> {summary['out']}"
+    print(line)
+    for e in summary["events"]:
+        print(f"  {e}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
