@@ -179,6 +179,7 @@ def test_live_parameters_refusals_services(probe, start_node, tmp_path):
     probe.subscribe("/clock", Clock, depth=10, reliable=False)
     probe.spin_until(lambda: probe.count("/n_c") >= 20 and probe.count("/traction") >= 20,
                      30, "streams")
+    (n_c_start,) = probe.get_parameters("/sim_node", ["N_c"])
 
     # --- N_c lowered: takes effect at the next tick, is logged, n_c follows
     res = probe.set_parameters("/sim_node", [("N_c", 1)])
@@ -253,9 +254,9 @@ def test_live_parameters_refusals_services(probe, start_node, tmp_path):
     assert c1 in set(t_nc.tolist()) and c12 in set(t_nc.tolist())
     seg = bag["n_c"].values[(t_nc >= c1) & (t_nc < c12)]
     assert len(seg) >= 30 and np.all(seg <= 1)
-    assert np.all(bag["n_c"].values[t_nc < c1] <= 4)
+    assert np.all(bag["n_c"].values[t_nc < c1] <= n_c_start)
     segs = bag.parameter_segments()
-    assert [s["parameters"]["N_c"] for s in segs] == [4, 1, 12]
+    assert [s["parameters"]["N_c"] for s in segs] == [n_c_start, 1, 12]
     assert np.all(np.diff(bag["traction"].log_time_ns) == PERIOD_NS)
     assert "/clock" in bag.topics and len(bag["/clock"]) >= 30
     clock = bag["/clock"]

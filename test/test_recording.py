@@ -130,7 +130,7 @@ def test_layout_and_metadata(bag):
         # indexed (seeking) reading with a time window uses chunk and message indexes
         st = stamp_function(T0, 200.0)(1, len(s.k))
         got = [m.log_time for _, _, m in reader.iter_messages(
-            topics=["/fa1/x_c"], start_time=st[100], end_time=st[200])]
+            topics=["/fa1/x_c"], start_time=st[100], ending_before=st[200])]
         assert got == st[100:200]
     from mcap.stream_reader import StreamReader
 
