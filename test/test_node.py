@@ -217,14 +217,28 @@ def test_live_parameters_refusals_services(probe, start_node, tmp_path):
     (r,) = probe.set_parameters("/sim_node", [("real_time_factor", 1.0)])
     assert r.successful
 
-    # --- ~/reset: restarts the simulation, stamps continue
+    # --- predicted phase follows the live parameters (linear analysis of N_c = 12, v_u = 2e-6)
+    from mc_ros.model import analyse
+    from mc_ros.params import PARAM_SPECS, Params
+
+    names = list(PARAM_SPECS)
+    live = dict(zip(names, probe.get_parameters("/sim_node", names)))
+    expected = analyse(Params.from_mapping(live)).phase
+    n_diag = len(diags(probe))
+    probe.spin_until(lambda: len(diags(probe)) > n_diag + 1, 5, "diagnostics")
+    assert diags(probe)[-1]["predicted_phase"] == expected
+
+    # --- ~/reset: restarts the simulation with the current seed, stamps continue
     from std_srvs.srv import SetBool, Trigger
 
+    (r,) = probe.set_parameters("/sim_node", [("seed", 123)])
+    assert r.successful
+    node.wait_for_line(r"seed = 123 \(used by the next ~/reset\)")
     n_diag = len(diags(probe))
     probe.spin_until(lambda: len(diags(probe)) > n_diag, 5, "diagnostics")
     sim_t_before = float(diags(probe)[-1]["simulated_time_s"])
     resp = probe.call(Trigger, "/sim_node/reset", Trigger.Request())
-    assert resp.success and "seed" in resp.message
+    assert resp.success and "seed 123" in resp.message
     n_diag = len(diags(probe))
     probe.spin_until(lambda: len(diags(probe)) > n_diag, 5, "diagnostics after reset")
     assert float(diags(probe)[-1]["simulated_time_s"]) < min(sim_t_before, 1.5)
@@ -248,7 +262,7 @@ def test_live_parameters_refusals_services(probe, start_node, tmp_path):
     assert bag.recovery.complete
     changes = [(c.name, c.value) for c in bag.parameter_changes]
     assert changes == [("N_c", 1), ("N_c", 12), ("v_u", 2e-6), ("real_time_factor", 2.0),
-                       ("real_time_factor", 1.0)], changes
+                       ("real_time_factor", 1.0), ("seed", 123)], changes
     t_nc = bag["n_c"].log_time_ns
     c1, c12 = bag.parameter_changes[0].log_time_ns, bag.parameter_changes[1].log_time_ns
     assert c1 in set(t_nc.tolist()) and c12 in set(t_nc.tolist())
@@ -258,6 +272,8 @@ def test_live_parameters_refusals_services(probe, start_node, tmp_path):
     segs = bag.parameter_segments()
     assert [s["parameters"]["N_c"] for s in segs] == [n_c_start, 1, 12]
     assert np.all(np.diff(bag["traction"].log_time_ns) == PERIOD_NS)
+    for name in FLOAT_TOPICS + ("traction",):  # N_c = 1 and the rest: never NaN/inf
+        assert np.all(np.isfinite(bag[name].values)), name
     assert "/clock" in bag.topics and len(bag["/clock"]) >= 30
     clock = bag["/clock"]
     np.testing.assert_array_equal(clock.values, clock.log_time_ns)  # the simulated time
