@@ -168,12 +168,12 @@ class SimNode(Node):
         self.add_post_set_parameters_callback(self._post_set)
 
         # ---- simulator -----------------------------------------------------------------------
-        from mc_ros.simulator import make_simulator
+        from mc_ros.simulator import MeanFieldSimulator, StochasticSimulator
 
-        self._sim = make_simulator(model, self._params, seed=self._seed, sample_period=self._dt)
+        sim_class = StochasticSimulator if model == "stochastic" else MeanFieldSimulator
+        self._sim = sim_class(self._params, seed=self._seed, sample_period=self._dt)
         try:  # compile the numba kernels before the clock starts (a throwaway copy)
-            make_simulator(model, self._params, seed=self._seed,
-                           sample_period=self._dt).advance(self._dt)
+            sim_class(self._params, seed=self._seed, sample_period=self._dt).advance(self._dt)
         except Exception as exc:  # noqa: BLE001
             self.get_logger().warning(f"kernel warm-up failed: {exc}")
         self._prediction = self._predict(self._params)
