@@ -391,8 +391,14 @@ class SimNode(Node):
             names = sorted(d.get("param_names", ()))
             try:
                 events = self._sim.set_params(new)
-            except ParameterError as exc:  # should have been refused by _on_set
-                self.get_logger().error(f"parameter change not applied: {exc}")
+            except ParameterError as exc:  # the simulator refused what the checks let pass
+                self.get_logger().error(f"parameter change not applied: {exc}; reverting")
+                self.set_parameters([
+                    Parameter(n, value=(int(round(getattr(self._params, n)))
+                                        if PARAM_SPECS[n].count else getattr(self._params, n)))
+                    for n in names])
+                self._deferred.pop("params", None)
+                self._deferred.pop("param_names", None)
             else:
                 self._params = new
                 self._prediction = self._predict(new)
