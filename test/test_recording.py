@@ -380,3 +380,23 @@ def test_metadata_yaml_text_matches_bag_metadata(tmp_path, name):
 
     with AnyReader([tmp_path / name]) as r:
         assert r.message_count == 2
+
+
+def test_damaged_chunk_is_skipped_and_reported(tmp_path):
+    path = tmp_path / "b"
+    with BagWriter(path, flush_interval=3600, chunk_size=4000) as w:
+        w.add_topic("/x_c", cdr.FLOAT64)
+        w.write_many("/x_c", cdr.float64_batch(np.arange(3000.0)),
+                     stamp_function(0, 200.0)(1, 3000))
+    data = bytearray((path / "b_0.mcap").read_bytes())
+    for where, first in ((len(data) // 2, False), (200, True)):  # a middle chunk, the first one
+        bad = bytearray(data)
+        bad[where:where + 64] = b"\xff" * 64
+        f = tmp_path / f"bad{where}.mcap"
+        f.write_bytes(bytes(bad))
+        b = read_bag(f)
+        assert b.truncated and "bad chunk" in str(b.recovery) and b.recovery.bytes_lost > 0
+        v = b["x_c"].values  # the channel definition is also in the summary
+        assert 2000 < len(v) < 3000
+        assert set(v.tolist()) <= set(np.arange(3000.0).tolist())
+        assert (v[0] == 0.0) != first

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import struct
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
@@ -64,26 +65,34 @@ class ParameterChange:
 
 @dataclass
 class Recovery:
-    """What could be read of the file."""
+    """What could be read of the file(s)."""
 
     file_size: int
-    bytes_read: int  #: up to the end of the last complete record of the data section
-    complete: bool  #: data-end record (and so a properly closed file) found
+    bytes_read: int  #: offset reached in the data section (its end when data_end)
+    complete: bool  #: every record of the data section read (a properly closed file)
     messages: int
     reason: str = ""
     last_log_time_ns: int | None = None
+    data_end: bool = True  #: the data-end record was reached
+    bytes_skipped: int = 0  #: damaged chunks skipped
 
     @property
     def bytes_lost(self) -> int:
-        return 0 if self.complete else self.file_size - self.bytes_read
+        tail = 0 if self.data_end else self.file_size - self.bytes_read
+        return tail + self.bytes_skipped
 
     def __str__(self) -> str:
         if self.complete:
             return f"complete: {self.messages} messages"
-        return (f"truncated ({self.reason}): recovered {self.messages} messages, "
-                f"{self.bytes_read} of {self.file_size} bytes; {self.bytes_lost} bytes of an "
-                "incomplete record discarded, and whatever the writer had not yet flushed "
-                "(sim_node and mc_simulate flush at least every second)")
+        what = []
+        if self.bytes_skipped:
+            what.append(f"{self.bytes_skipped} bytes of damaged chunks skipped")
+        if not self.data_end:
+            what.append(f"{self.file_size - self.bytes_read} bytes at the end unreadable, and "
+                        "whatever the writer had not yet flushed (sim_node and mc_simulate "
+                        "flush at least every second)")
+        return (f"truncated ({self.reason}): recovered {self.messages} messages; "
+                + "; ".join(what))
 
 
 @dataclass
@@ -275,23 +284,31 @@ def _map(buf, pos: int) -> tuple[dict[str, str], int]:
     return out, end
 
 
-def _decompress(compression: str, data, size: int) -> bytes:
+def _decompress(compression: str, data, size: int, crc: int = 0) -> bytes:
+    """Chunk records; ValueError (one line) for anything wrong, CRC checked when present."""
     if size > MAX_CHUNK_BYTES or size > 5000 * len(data) + (1 << 20):
         raise ValueError(f"chunk claims {size} uncompressed bytes from {len(data)}")
-    if compression == "":
-        return bytes(data)
-    if compression == "zstd":
-        import zstandard
+    try:
+        if compression == "":
+            out = bytes(data)
+        elif compression == "zstd":
+            import zstandard
 
-        out = zstandard.ZstdDecompressor().decompress(bytes(data), max_output_size=size)
-    elif compression == "lz4":
-        import lz4.frame
+            out = zstandard.ZstdDecompressor().decompress(bytes(data), max_output_size=size)
+        elif compression == "lz4":
+            import lz4.frame
 
-        out = lz4.frame.decompress(bytes(data))
-    else:
-        raise ValueError(f"unsupported chunk compression {compression!r}")
+            out = lz4.frame.decompress(bytes(data))
+        else:
+            raise ValueError(f"unsupported chunk compression {compression!r}")
+    except ValueError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - zstd/lz4 errors on damaged data
+        raise ValueError(f"{type(exc).__name__}: {exc}") from None
     if len(out) != size:
         raise ValueError("chunk decompressed to the wrong size")
+    if crc and zlib.crc32(out) != crc:
+        raise ValueError("chunk CRC mismatch")
     return out
 
 
@@ -306,6 +323,18 @@ class _Scan:
         self.library = ""
         self.messages = 0
         self.last_time: int | None = None
+        self.skipped_bytes = 0  #: bytes of damaged chunks skipped
+        self.data_end: int | None = None  #: offset after the data-end record
+        self.problems: list[str] = []
+
+    @staticmethod
+    def _check_chunk(inner: bytes) -> str:
+        """'' when ``inner`` is a clean sequence of records, else what is wrong."""
+        pos, end = 0, len(inner)
+        while pos + 9 <= end:
+            _op, length = _REC.unpack_from(inner, pos)
+            pos += 9 + length
+        return "" if pos == end else "records do not fill the chunk"
 
     def records(self, buf, pos: int, end: int, top: bool) -> tuple[int, bool, str]:
         """Parse records in buf[pos:end]; returns (pos reached, data end seen, problem)."""
@@ -317,13 +346,13 @@ class _Scan:
             body = pos + 9
             stop = body + length
             if stop > end:
+                if self.data_end is not None:  # cut in the summary: all data was read
+                    return self.data_end, True, ""
                 return pos, False, "incomplete record at the end"
             if op == _OP_MESSAGE:
                 cid, _seq, log_time, _pub = unpack_msg(buf, body)
                 lst = times.get(cid)
-                if lst is None:
-                    if cid not in self.channels:
-                        return pos, False, f"message on unknown channel {cid}"
+                if lst is None:  # channel defined earlier, or later (summary), or lost
                     lst = times[cid] = []
                     datas[cid] = []
                 lst.append(log_time)
@@ -333,18 +362,21 @@ class _Scan:
                 if not top:
                     return pos, False, "nested chunk"
                 try:
-                    t0, t1, usize, _crc = _CHUNK_HDR.unpack_from(buf, body)
+                    t0, t1, usize, crc = _CHUNK_HDR.unpack_from(buf, body)
                     comp, p = _string(buf, body + 28)
                     (rlen,) = _U64.unpack_from(buf, p)
                     p += 8
                     if p + rlen > stop:
                         raise ValueError("chunk records run past the chunk")
-                    inner = _decompress(comp, memoryview(buf)[p:p + rlen], usize)
-                except (ValueError, struct.error, ImportError) as exc:
-                    return pos, False, f"bad chunk at byte {pos}: {exc}"
-                ipos, _, problem = self.records(inner, 0, len(inner), top=False)
-                if problem or ipos != len(inner):
-                    return pos, False, f"bad chunk at byte {pos}: {problem or 'trailing bytes'}"
+                    inner = _decompress(comp, memoryview(buf)[p:p + rlen], usize, crc)
+                    problem = self._check_chunk(inner)
+                except (ValueError, struct.error, ImportError, UnicodeDecodeError) as exc:
+                    problem = str(exc)
+                if problem:  # skip the damaged chunk, go on with the next record
+                    self.problems.append(f"bad chunk at byte {pos} skipped ({problem})")
+                    self.skipped_bytes += stop - pos
+                else:
+                    self.records(inner, 0, len(inner), top=False)
             elif op == _OP_SCHEMA or op == _OP_CHANNEL:
                 try:
                     if op == _OP_SCHEMA:
@@ -376,10 +408,12 @@ class _Scan:
                 except (ValueError, struct.error, UnicodeDecodeError):
                     pass
             elif op == _OP_DATA_END and top:
-                return stop, True, ""
+                self.data_end = stop  # the summary follows: its schemas/channels are read too
             elif op == _OP_FOOTER and top:
-                return stop, True, ""
+                return (self.data_end or stop), True, ""
             pos = stop
+        if self.data_end is not None:
+            return self.data_end, True, ""
         if pos < end:
             return pos, False, "incomplete record at the end"
         return pos, False, ("" if not top else "no data-end record")
@@ -432,8 +466,8 @@ def read_bag(path: str | Path, topics: list[str] | None = None, *,
     """
     bag_path, files, meta_yaml, warnings = resolve_bag_path(path)
     scans: list[_Scan] = []
-    total = read = 0
-    complete = True
+    total = read = skipped = 0
+    complete = data_end = True
     reasons = []
     for f in files:
         try:
@@ -451,12 +485,17 @@ def read_bag(path: str | Path, topics: list[str] | None = None, *,
         buf_ends_with_magic = len(buf) >= 16 and buf[-8:] == MAGIC
         del buf
         scans.append(scan)
+        if scan.problems:
+            complete = False
+            reasons.extend(f"{f.name}: {p}" for p in scan.problems)
+            skipped += scan.skipped_bytes
         if done and not buf_ends_with_magic:
             warnings.append(f"{f.name}: summary or footer cut short (all data present)")
         total += f.stat().st_size
         read += pos
         if not done:
             complete = False
+            data_end = False
             reasons.append(f"{f.name}: {problem or 'no data-end record'}")
         if scan.profile and scan.profile != "ros2":
             warnings.append(f"{f.name}: MCAP profile is {scan.profile!r}, not 'ros2'")
@@ -485,6 +524,10 @@ def read_bag(path: str | Path, topics: list[str] | None = None, *,
     # gather per topic over files
     gathered: dict[str, list] = {}  # topic -> [type, schema text, encoding, md, times, datas]
     for s in scans:
+        orphans = sum(len(v) for c, v in s.times.items() if c not in s.channels)
+        if orphans:
+            warnings.append(f"{orphans} messages on channels whose definition was lost "
+                            "(damaged chunk) dropped")
         for cid, (topic, sid, enc, md) in s.channels.items():
             name, _senc, text = s.schemas.get(sid, ("", "", ""))
             g = gathered.setdefault(topic, [name, text, enc, md, [], []])
@@ -536,7 +579,7 @@ def read_bag(path: str | Path, topics: list[str] | None = None, *,
     changes.sort(key=lambda c: c.log_time_ns)
     recovery = Recovery(file_size=total, bytes_read=read, complete=complete,
                         messages=n_messages, reason="; ".join(reasons),
-                        last_log_time_ns=last_time)
+                        last_log_time_ns=last_time, data_end=data_end, bytes_skipped=skipped)
     if not complete:
         warnings.append(str(recovery))
     return Bag(path=bag_path, mcap_path=files[0], topics=out_topics, parameter_changes=changes,
