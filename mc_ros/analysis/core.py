@@ -104,7 +104,7 @@ def _predict_cached(key: tuple, limit_cycle: bool) -> dict:
         from ..dynamics import classify
 
         try:
-            c = classify(p)
+            c = classify(p, rtol=1e-7)  # same cycle as 1e-10 to 6 digits, 1.6 x faster
             out["mean_field_class"] = c.cls
             if c.cls == "limit_cycle" and c.frequency_hz:
                 out["limit_cycle"] = {"frequency_hz": float(c.frequency_hz),

@@ -143,26 +143,27 @@ def _filt(sos, x: np.ndarray) -> np.ndarray:
 
 
 def _crossings(b: np.ndarray, t: np.ndarray, hyst: float) -> np.ndarray:
-    """Times of upward zero crossings of ``b`` that follow a dip below ``-hyst``."""
-    below = b < -hyst
-    above = b > hyst
-    # state machine, vectorised: positions where we were last "below" before going above
+    """Times of upward zero crossings of ``b`` that follow a dip below ``-hyst`` (vectorised:
+    between the last sample below -hyst and the next one above +hyst, the first crossing)."""
     state = np.zeros(b.size, dtype=np.int8)
-    state[below] = -1
-    state[above] = 1
+    state[b < -hyst] = -1
+    state[b > hyst] = 1
     idx = np.nonzero(state)[0]
     if idx.size < 2:
         return np.empty(0)
     s = state[idx]
-    flips = np.nonzero((s[:-1] == -1) & (s[1:] == 1))[0]
-    out = []
-    for j in flips:
-        lo, hi = idx[j], idx[j + 1]  # b[lo] < -h, b[hi] > h: a zero crossing in between
-        seg = b[lo:hi + 1]
-        k = lo + int(np.nonzero(seg >= 0)[0][0]) - 1
-        frac = -b[k] / (b[k + 1] - b[k]) if b[k + 1] != b[k] else 0.0
-        out.append(t[k] + frac * (t[k + 1] - t[k]))
-    return np.asarray(out)
+    j = np.nonzero((s[:-1] == -1) & (s[1:] == 1))[0]
+    if j.size == 0:
+        return np.empty(0)
+    lo = idx[j]
+    n = b.size
+    pos = np.where(b >= 0, np.arange(n), n)
+    next_nonneg = np.minimum.accumulate(pos[::-1].copy())[::-1]
+    k = next_nonneg[lo] - 1  # b[k] < 0 <= b[k + 1]
+    b0, b1 = b[k], b[k + 1]
+    den = np.where(b1 != b0, b1 - b0, 1.0)
+    frac = np.where(b1 != b0, -b0 / den, 0.0)
+    return t[k] + frac * (t[k + 1] - t[k])
 
 
 def _acf_envelope(x: np.ndarray, max_lag: int) -> np.ndarray:
@@ -272,10 +273,12 @@ def signal_stats(t: np.ndarray, v: np.ndarray, *, keep_psd: bool = False) -> Sig
         freq = float(f_cyc)
     st.frequency_hz = float(freq)
     if cycles.size >= 2:
-        edges = np.searchsorted(tt, cycles)
-        keep = [(a, b_) for a, b_ in zip(edges[:-1], edges[1:]) if b_ - a >= 2]
-        amps = np.array([0.5 * float(np.ptp(src[a:b_])) for a, b_ in keep])
-        st.cycle_times = np.array([tt[a] for a, _ in keep]) + t[0]
+        edges = np.minimum(np.searchsorted(tt, cycles), n - 1)
+        hi_ = np.maximum.reduceat(src, edges)[:-1]
+        lo_ = np.minimum.reduceat(src, edges)[:-1]
+        keep = np.diff(edges) >= 2
+        amps = 0.5 * (hi_ - lo_)[keep]
+        st.cycle_times = tt[edges[:-1][keep]] + t[0]
         st.cycle_amplitudes = amps
         if st.clean or amps.size < 3:
             st.amplitude = float(np.median(amps)) if amps.size else 0.5 * float(np.ptp(src))
@@ -302,13 +305,13 @@ def _folded_amplitude(tt: np.ndarray, x: np.ndarray, cycles: np.ndarray, freq: f
     crossings, lasting 0.7 to 1.3 periods) resampled to ``bins`` phases, median over cycles."""
     period = 1.0 / freq
     phase = np.arange(bins) / bins
-    rows = []
-    for c0, c1 in zip(cycles[:-1], cycles[1:]):
-        if 0.7 * period <= c1 - c0 <= 1.3 * period:
-            rows.append(np.interp(c0 + phase * (c1 - c0), tt, x))
-    if len(rows) < 3:
+    c0, c1 = cycles[:-1], cycles[1:]
+    ok = (c1 - c0 >= 0.7 * period) & (c1 - c0 <= 1.3 * period)
+    if np.count_nonzero(ok) < 3:
         return 0.5 * float(np.ptp(x))
-    wave = np.median(np.asarray(rows), axis=0)
+    c0, c1 = c0[ok], c1[ok]
+    times = c0[:, None] + phase[None, :] * (c1 - c0)[:, None]
+    wave = np.median(np.interp(times.ravel(), tt, x).reshape(times.shape), axis=0)
     return 0.5 * float(np.ptp(wave))
 
 
