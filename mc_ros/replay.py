@@ -632,43 +632,50 @@ class Player:
         next_progress = mono() + self.progress_period if self.progress_period > 0 else math.inf
         next_hk = min(next_clock, next_progress)
         i = 0
-        while i < n:
-            if self.stop:
-                self.published_in_loop = i
-                return False
-            now = mono()
-            if now >= next_hk:
-                if now >= next_clock:
-                    self._clock_tick(now)
-                    next_clock += clock_period
-                    if next_clock < now:
-                        next_clock = now + clock_period
-                if now >= next_progress:
-                    self._progress(now, i)
-                    next_progress = now + self.progress_period
-                next_hk = min(next_clock, next_progress)
-            due = start + offs[i]
-            if now < due:
-                wait = min(due, next_hk) - now
-                if wait > 0:
-                    time.sleep(min(wait, 0.05))
-                continue
-            fn = fns[i]
-            data = datas[i]
-            try:
-                fn(data)
-            except RCLError:
-                self._publish_blocking(fn, data, tracks[int(p.track_of[i])], now)
+        published = self.published
+        now = mono()
+        try:
+            while i < n:
                 if self.stop:
-                    self.published_in_loop = i
                     return False
-            else:
-                took = mono() - now
-                if took > BLOCK_THRESHOLD_S:
-                    self._report_block(tracks[int(p.track_of[i])], took, False)
-            late_append(now - due)
-            self.published += 1
-            i += 1
+                if now >= next_hk:
+                    if now >= next_clock:
+                        self._clock_tick(now)
+                        next_clock += clock_period
+                        if next_clock < now:
+                            next_clock = now + clock_period
+                    if now >= next_progress:
+                        self.published = published
+                        self._progress(now, i)
+                        next_progress = now + self.progress_period
+                    next_hk = min(next_clock, next_progress)
+                    now = mono()
+                due = start + offs[i]
+                if now < due:
+                    wait = min(due, next_hk) - now
+                    if wait > 0:
+                        time.sleep(min(wait, 0.05))
+                    now = mono()
+                    continue
+                try:
+                    fns[i](datas[i])
+                except RCLError:
+                    self._publish_blocking(fns[i], datas[i], tracks[int(p.track_of[i])], now)
+                    if self.stop:
+                        return False
+                    after = mono()
+                else:
+                    # one clock read per message: after this publish = before the next one
+                    after = mono()
+                    if after - now > BLOCK_THRESHOLD_S:
+                        self._report_block(tracks[int(p.track_of[i])], after - now, False)
+                late_append(now - due)
+                published += 1
+                i += 1
+                now = after
+        finally:
+            self.published = published
+            self.published_in_loop = i
         self.published_in_loop = n
         if self.clock_pub is not None:
             self._clock_tick(mono())
