@@ -501,9 +501,11 @@ class Player:
             + (", looping" if self.args.loop else ""))
         if not self.args.quiet:
             width = max(len(t.out_name) for t in p.tracks)
+            tw = max(len(t.msgtype) for t in p.tracks)
+            cw = max(len(str(t.count)) for t in p.tracks)
             for t in p.tracks:
                 arrow = f" (recorded as {t.name})" if t.out_name != t.name else ""
-                say(f"  {t.out_name:<{width}}  {t.msgtype}  {t.count} msgs  "
+                say(f"  {t.out_name:<{width}}  {t.msgtype:<{tw}}  {t.count:>{cw}} msgs  "
                     f"{qos_text(t.qos)}{arrow}")
         for s in p.skipped:
             say(f"  not played: {s}")
@@ -844,9 +846,9 @@ def _split_argv(argv: list[str]) -> tuple[list[str], list[str]]:
     """(our arguments, argv for rclpy.init) -- ROS arguments follow --ros-args."""
     if "--ros-args" in argv:
         i = argv.index("--ros-args")
-        ours = argv[1:i]
+        ours, ros = argv[1:i], argv[:1] + argv[i:]
     else:
-        ours = argv[1:]
+        ours, ros = argv[1:], argv[:1]
     out = []
     for j, tok in enumerate(ours):  # `--clock PATH` means --clock at the default rate
         out.append(tok)
@@ -856,7 +858,7 @@ def _split_argv(argv: list[str]) -> tuple[list[str], list[str]]:
                 float(nxt)
             except ValueError:
                 out[-1] = f"--clock={DEFAULT_CLOCK_HZ:g}"
-    return out, list(argv)
+    return out, ros
 
 
 def _find_path(ns: argparse.Namespace, ap: argparse.ArgumentParser) -> None:

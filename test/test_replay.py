@@ -381,6 +381,40 @@ def test_bad_input_exits_2_with_one_clear_line(case, tmp_path, capsys):
     assert 1 <= len(ours) <= 2, err  # (argparse adds its usage lines before its error)
 
 
+def test_unknown_type_is_skipped_the_rest_plays(tmp_path):
+    from mcap.writer import Writer
+
+    from mc_ros.recording.msgdefs import message_definition
+
+    path = tmp_path / "mixed.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start(profile="ros2", library="test")
+        bad = w.register_channel("/thing", "cdr", w.register_schema(
+            "no_such_pkg/msg/Thing", "ros2msg", b"float64 data\n"))
+        good = w.register_channel("/x_c", "cdr", w.register_schema(
+            cdr.FLOAT64, "ros2msg", message_definition(cdr.FLOAT64).encode()))
+        for i in range(10):
+            for cid in (bad, good):
+                w.add_message(cid, log_time=i * 10**7, data=cdr.float64(i),
+                              publish_time=i * 10**7)
+        w.finish()
+    plan = build_plan(path)
+    assert [t.name for t in plan.tracks] == ["/x_c"] and len(plan) == 10
+    assert any("no_such_pkg/msg/Thing is not installed" in s for s in plan.skipped)
+    assert plan.tracks[0].qos["history"] == "keep_all"  # no recorded QoS: reliable volatile
+
+
+def test_help(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for opt in ("--rate", "--loop", "--start-offset", "--topics", "--remap", "--delay",
+                "--wait-for-subscribers", "--clock", "--qos-profile-overrides-path"):
+        assert opt in out
+
+
 def test_path_after_greedy_options_is_found(tmp_path, capsys):
     # `mc_replay --topics /a /b PATH` works although --topics takes several values
     rc = main(["--topics", "/nothing_like_it", str(FIXTURE)])
