@@ -571,10 +571,10 @@ class Player:
         loop = f"  loop {self.loop_index + 1}" if self.args.loop else ""
         blocked = (f"  blocked {self.blocked_count}x {self.blocked_s:.2f} s"
                    if self.blocked_count else "")
-        line = (f"[{'done' if final else 'playing'}] {elapsed:8.3f} / {total:.3f} s "
+        line = (f"[{('stopped' if self.interrupted else 'done') if final else 'playing'}] {elapsed:8.3f} / {total:.3f} s "
                 f"({pct:5.1f} %)  {self.published} msgs  rate {self.rate:g}{loop}{blocked}")
         if self.tty:
-            sys.stderr.write("\r" + line + ("\n" if final else ""))
+            sys.stderr.write("\r" + line + "\x1b[K" + ("\n" if final else ""))
             sys.stderr.flush()
             self._progress_shown = not final
         else:
@@ -711,6 +711,8 @@ class Player:
             start = t_play
             self.loop_index = 0
             loop_span = (self.plan.duration_ns + self.plan.loop_gap_ns) / 1e9 / self.rate
+            if loop_span <= 0:  # a single instant recorded: repeat it once a recorded second
+                loop_span = 1.0 / self.rate
             while not self.stop:
                 # system time of the schedule's origin, for tools that compare arrival times
                 sys_start = time.time_ns() + int((start - time.monotonic()) * 1e9)
@@ -722,9 +724,8 @@ class Player:
                 self.loop_index += 1
                 if len(self.late) > 2_000_000:  # bounded memory when looping for long
                     del self.late[:-1_000_000]
-                start = start + loop_span if loop_span > 0 else time.monotonic()
+                start = start + loop_span
             t_end = time.monotonic()
-            self._clear_progress()
             if self.progress_period > 0 or self.tty:
                 self._progress(t_end, self.published_in_loop, final=True)
             self._summary(t_play, t_end)
