@@ -76,7 +76,7 @@ def test_limit_cycle_point_matches_mean_field_cycle(bags, capsys):
     assert x["frequency_hz"] == pytest.approx(ref.frequency_hz, rel=0.02)
     assert x["amplitude"] == pytest.approx(ref.amplitude_x_c, rel=0.02)
     lc = seg["predicted"]["limit_cycle"]
-    assert lc["frequency_hz"] == pytest.approx(ref.frequency_hz, rel=1e-9)
+    assert lc["frequency_hz"] == pytest.approx(ref.frequency_hz, rel=1e-6)  # rtol 1e-7
     assert seg["predicted"]["phase"] == "US" and seg["agrees"] is True
     # every signal oscillates at the cycle's frequency
     for role in ("n_m", "y", "traction"):

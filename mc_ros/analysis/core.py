@@ -68,14 +68,14 @@ def _key(p: Params) -> tuple:
 
 
 @functools.lru_cache(maxsize=256)
-def _predict_cached(key: tuple, limit_cycle: bool) -> dict:
+def _linear_cached(key: tuple) -> dict:
+    """The linear part of the prediction (milliseconds)."""
     from .. import model
 
     p = Params.from_mapping(dict(key), ignore=())
     res = model.analyse(p)
-    v0 = p.v0
     try:
-        hopf = model.boundaries(p, v_u_max=max(15 * v0, 2 * p.v_u))["hopf_v_u"]
+        hopf = model.boundaries(p, v_u_max=max(15 * p.v0, 2 * p.v_u))["hopf_v_u"]
     except Exception:  # noqa: BLE001 - boundaries are extra information
         hopf = []
     dist = None
@@ -84,7 +84,8 @@ def _predict_cached(key: tuple, limit_cycle: bool) -> dict:
         dist = float(p.v_u - nearest)
     re = [e[0] for e in res.eigenvalues_per_s]
     slow = min((abs(r) for r in re if abs(r) > 1e-9), default=None)
-    out = {
+    mf = {"S": "steady", "SS": "decaying_oscillation"}.get(res.phase)
+    return {
         "phase": res.phase,
         "hopf_distance_v_u": dist,
         "oscillation_frequency_hz": res.oscillation_frequency_hz,
@@ -94,24 +95,29 @@ def _predict_cached(key: tuple, limit_cycle: bool) -> dict:
         "hopf_v_u": [float(h) for h in hopf],
         "hopf_frequency_hz": res.hopf_frequency_hz,
         "slowest_rate_per_s": slow,
-        "mean_field_class": None,
+        "mean_field_class": mf,
     }
-    if res.phase == "S":
-        out["mean_field_class"] = "steady"
-    elif res.phase == "SS":
-        out["mean_field_class"] = "decaying_oscillation"
-    if limit_cycle and res.phase in ("US", "U"):
-        from ..dynamics import classify
 
-        try:
-            c = classify(p, rtol=1e-7)  # same cycle as 1e-10 to 6 digits, 1.6 x faster
-            out["mean_field_class"] = c.cls
-            if c.cls == "limit_cycle" and c.frequency_hz:
-                out["limit_cycle"] = {"frequency_hz": float(c.frequency_hz),
-                                      "amplitude_x_c": float(c.amplitude_x_c)}
-        except Exception as exc:  # noqa: BLE001 - keep the linear prediction
-            out["mean_field_error"] = f"{type(exc).__name__}: {exc}"
+
+@functools.lru_cache(maxsize=256)
+def _limit_cycle_cached(key: tuple) -> dict:
+    """The mean-field ODE's fate (about a second; only for US/U points)."""
+    from ..dynamics import classify
+
+    p = Params.from_mapping(dict(key), ignore=())
+    try:
+        c = classify(p, rtol=1e-7)  # the same cycle as rtol 1e-10 to 6 digits, 1.6 x faster
+    except Exception as exc:  # noqa: BLE001 - keep the linear prediction
+        return {"mean_field_error": f"{type(exc).__name__}: {exc}"}
+    out = {"mean_field_class": c.cls}
+    if c.cls == "limit_cycle" and c.frequency_hz:
+        out["limit_cycle"] = {"frequency_hz": float(c.frequency_hz),
+                              "amplitude_x_c": float(c.amplitude_x_c)}
     return out
+
+
+def _needs_ode(lin: dict) -> bool:
+    return lin["phase"] in ("US", "U")
 
 
 def predict(p: Params, *, limit_cycle: bool = True) -> dict:
@@ -125,7 +131,10 @@ def predict(p: Params, *, limit_cycle: bool = True) -> dict:
     ``limit_cycle=False`` skips the ODE integration (then US/U allow both
     sustained_oscillation and runaway).
     """
-    out = dict(_predict_cached(_key(p), bool(limit_cycle)))
+    key = _key(p)
+    out = dict(_linear_cached(key))
+    if limit_cycle and _needs_ode(out):
+        out.update(_limit_cycle_cached(key))
     out["expected_classes"] = expected_classes(out)
     return out
 
@@ -404,9 +413,44 @@ def analyze(source: Recording | str, *, rule: Rule | None = None, predict_: bool
     for note in rec.ignored_changes:
         warnings.append(note)
     segments: list[Segment] = []
+    # the mean-field ODEs run in a background thread while the statistics are computed
+    # (numpy/scipy release the GIL for the long array operations)
+    pool = None
+    if predict_ and limit_cycle:
+        import concurrent.futures
+
+        todo = {}
+        for b in bounds:
+            key = _key(Params.from_mapping(b["parameters"], ignore=()))
+            if _needs_ode(_linear_cached(key)):
+                todo[key] = None
+        if todo:
+            pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
+            futures = [pool.submit(_limit_cycle_cached, key) for key in todo]
+    try:
+        segments = _segments(rec, bounds, rule, predict_, warnings)
+    finally:
+        if pool is not None:
+            for fut in futures:
+                fut.result()
+            pool.shutdown()
+    for seg in segments:
+        if predict_:
+            p = Params.from_mapping(seg.parameters, ignore=())
+            seg.predicted = predict(p, limit_cycle=limit_cycle)
+            seg.agrees, seg.agreement = _agreement(seg.observed_class, seg.stats,
+                                                   seg.predicted, rec.model, rule)
+        if not keep_data:
+            seg.data = {}
+    return Analysis(recording=rec, segments=segments, rule=rule, warnings=warnings)
+
+
+def _segments(rec: Recording, bounds: list[dict], rule: Rule, predict_: bool,
+              warnings: list[str]) -> list[Segment]:
+    segments: list[Segment] = []
     for i, b in enumerate(bounds):
         p = Params.from_mapping(b["parameters"], ignore=())
-        pred = predict(p, limit_cycle=limit_cycle) if predict_ else None
+        pred = predict(p, limit_cycle=False) if predict_ else None
         length = b["end"] - b["start"]
         tr = transient_duration(rule, length, pred)
         t_from = b["start"] + tr
@@ -436,6 +480,6 @@ def analyze(source: Recording | str, *, rule: Rule | None = None, predict_: bool
                       parameters=b["parameters"], changed=b["changed"], transient_s=tr,
                       analysed_from=t_from, samples=n, observed_class=cls, stats=stats,
                       evidence=ev, predicted=pred, agrees=agrees, agreement=agreement,
-                      data=sel if keep_data else {})
+                      data=sel)
         segments.append(seg)
-    return Analysis(recording=rec, segments=segments, rule=rule, warnings=warnings)
+    return segments

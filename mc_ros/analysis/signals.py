@@ -11,9 +11,10 @@ Definitions (all on the analysed stretch, after the transient):
   linearly detrended signal.
 * ``frequency_hz``: the highest local maximum of the Welch power spectrum (Hann windows of
   ``nperseg`` = the largest power of two <= n/4, between 256 and 16384 samples, 50 % overlap,
-  4x zero padding, parabolic interpolation of log power) above 2 frequency bins; when at least
-  3 cycles are found (upward crossings, with hysteresis, of the signal band-passed to
-  [0.5 f, 1.6 f]), the mean cycle frequency, if within 25 % of the spectral peak.
+  zero padding to 4 x min(nperseg, 8192), parabolic interpolation of log power) above
+  2 frequency bins; for a clean signal (see amplitude) with at least 4 cycles (upward
+  crossings, with hysteresis, of the signal band-passed to [0.5 f, 1.6 f]) the mean cycle
+  frequency instead, if within 5 % of the spectral peak.
 * ``prominence``: the fraction of the detrended signal's power (Welch, f > 0) within
   +-max(2 bins, 10 % of f) of that peak; 1 for a pure sinusoid, about 2 w / (fs / 2) for
   white noise.
@@ -23,7 +24,8 @@ Definitions (all on the analysed stretch, after the transient):
   resampled to 64 phases, median over cycles per phase). Without cycles, half the
   peak-to-peak range of the whole detrended stretch (of the raw one below 8 samples).
 * ``decay_time_s``: lag at which the envelope (|Hilbert transform|) of the autocorrelation
-  (unbiased, of the detrended signal, lags up to 0.4 of the stretch) first falls below 1/e;
+  (unbiased, of the detrended signal, lags up to 0.4 of the stretch or 0.8 x 2^15 samples)
+  first falls below 1/e;
   if it never does, the extrapolation of an exponential fit of the envelope (so values longer
   than the stretch mean "sustained"; None when the envelope does not decay at all).
 
@@ -49,6 +51,8 @@ PUBLIC_KEYS = ("mean", "std", "frequency_hz", "prominence", "amplitude", "decay_
 _NPERSEG_MIN, _NPERSEG_MAX = 256, 16384
 #: lag of the coherence measure, in periods of the dominant frequency
 COHERENCE_PERIODS = 5
+#: longest autocorrelation lag computed for decay_time_s [samples]
+MAX_ACF_LAG = 1 << 15
 
 
 @dataclass
@@ -94,6 +98,9 @@ def uniform(t: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, float
     if t.size < 2:
         return t, v, math.nan, False
     d = np.diff(t)
+    dt = float(t[-1] - t[0]) / (t.size - 1)
+    if dt > 0 and float(np.max(np.abs(d - dt))) <= 0.01 * dt:
+        return t, v, dt, False  # evenly spaced (the usual case): no median needed
     dt = float(np.median(d))
     if not dt > 0:
         ok = np.concatenate([[True], d > 0])
@@ -109,15 +116,41 @@ def uniform(t: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, float
     return tu, np.interp(tu, t, v), dt, True
 
 
-def welch_psd(x: np.ndarray, fs: float, pad: int = 4) -> tuple[np.ndarray, np.ndarray, int]:
-    """(f, P, nperseg): Welch power spectral density of a (detrended) signal."""
-    from scipy.signal import welch
+def _line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """Least-squares (slope, intercept) of y against x."""
+    xm, ym = float(np.mean(x)), float(np.mean(y))
+    dx = x - xm
+    sxx = float(np.dot(dx, dx))
+    slope = float(np.dot(dx, y - ym)) / sxx if sxx > 0 else 0.0
+    return slope, ym - slope * xm
 
+
+def welch_psd(x: np.ndarray, fs: float, pad: int = 4) -> tuple[np.ndarray, np.ndarray, int]:
+    """(f, P, nperseg): Welch power spectral density (Hann windows, 50 % overlap, each
+    segment's mean removed, ``pad``-fold zero padding; one-sided, scipy's "density" scaling).
+    """
+    x = np.asarray(x, dtype=float)
     n = x.size
     nper = 1 << int(math.floor(math.log2(max(n / 4, 1))))
     nper = min(max(nper, _NPERSEG_MIN), _NPERSEG_MAX, n)
-    f, P = welch(x, fs=fs, window="hann", nperseg=nper, noverlap=nper // 2, nfft=pad * nper,
-                 detrend="constant", scaling="density")
+    step = max(1, nper // 2)
+    nseg = 1 + (n - nper) // step
+    win = np.hanning(nper + 1)[:-1] if nper > 1 else np.ones(1)  # periodic Hann (scipy's)
+    nfft = pad * min(nper, 8192)  # long segments: bins fine enough, pad less
+    nfft = max(nfft, nper)
+    acc = None
+    for i0 in range(0, nseg, 64):  # blocks of segments: bounded memory
+        idx = np.arange(i0, min(nseg, i0 + 64)) * step
+        seg = np.lib.stride_tricks.sliding_window_view(x, nper)[idx]
+        seg = (seg - seg.mean(axis=1, keepdims=True)) * win
+        p = np.sum(np.abs(np.fft.rfft(seg, nfft, axis=1)) ** 2, axis=0)
+        acc = p if acc is None else acc + p
+    P = acc / (nseg * fs * np.sum(win ** 2))
+    if nfft % 2 == 0:
+        P[1:-1] *= 2
+    else:
+        P[1:] *= 2
+    f = np.fft.rfftfreq(nfft, 1.0 / fs)
     return f, P, nper
 
 
@@ -167,13 +200,15 @@ def _crossings(b: np.ndarray, t: np.ndarray, hyst: float) -> np.ndarray:
 
 
 def _acf_envelope(x: np.ndarray, max_lag: int) -> np.ndarray:
-    """Unbiased autocorrelation (normalised to 1 at lag 0) and its Hilbert envelope."""
+    """Hilbert envelope of the unbiased autocorrelation (1 at lag 0), lags 0..max_lag."""
+    from scipy.fft import irfft, next_fast_len, rfft
     from scipy.signal import hilbert
 
     n = x.size
-    nfft = 1 << int(math.ceil(math.log2(2 * n)))
-    F = np.fft.rfft(x, nfft)
-    r = np.fft.irfft(F * np.conj(F), nfft)[:max_lag + 1]
+    max_lag = min(max_lag, n - 1)
+    nfft = next_fast_len(n + max_lag + 1, real=True)
+    F = rfft(x, nfft)
+    r = irfft(F.real ** 2 + F.imag ** 2, nfft)[:max_lag + 1]
     r = r / (n - np.arange(max_lag + 1))
     if not r[0] > 0:
         return np.zeros(max_lag + 1)
@@ -204,7 +239,7 @@ def signal_stats(t: np.ndarray, v: np.ndarray, *, keep_psd: bool = False) -> Sig
         return st
     fs = 1.0 / dt
     tt = t - t[0]
-    slope, icpt = np.polyfit(tt, v, 1)
+    slope, icpt = _line(tt, v)
     st.drift_per_s = float(slope)
     x = v - (slope * tt + icpt)
     st.detrended_std = float(np.std(x))
@@ -290,8 +325,9 @@ def signal_stats(t: np.ndarray, v: np.ndarray, *, keep_psd: bool = False) -> Sig
     if b is not None:
         per = 1.0 / (freq * dt)  # samples per period
         hi5 = int(round((COHERENCE_PERIODS + 0.5) * per))
+        # lags to 1.5 x the late window: the Hilbert transform's edge effects stay beyond it
         if hi5 <= n // 2 and per >= 2:
-            env = _acf_envelope(b, hi5)
+            env = _acf_envelope(b, min(n // 2, int(1.5 * hi5)))
             early = env[int(round(0.5 * per)):int(round(1.5 * per)) + 1]
             late = env[int(round((COHERENCE_PERIODS - 0.5) * per)):hi5 + 1]
             if early.size and late.size and np.mean(early) > 0:
@@ -310,6 +346,9 @@ def _folded_amplitude(tt: np.ndarray, x: np.ndarray, cycles: np.ndarray, freq: f
     if np.count_nonzero(ok) < 3:
         return 0.5 * float(np.ptp(x))
     c0, c1 = c0[ok], c1[ok]
+    if c0.size > 4000:  # plenty for a median waveform; bounded work for long recordings
+        pick = np.linspace(0, c0.size - 1, 4000).astype(int)
+        c0, c1 = c0[pick], c1[pick]
     times = c0[:, None] + phase[None, :] * (c1 - c0)[:, None]
     wave = np.median(np.interp(times.ravel(), tt, x).reshape(times.shape), axis=0)
     return 0.5 * float(np.ptp(wave))
@@ -317,7 +356,7 @@ def _folded_amplitude(tt: np.ndarray, x: np.ndarray, cycles: np.ndarray, freq: f
 
 def _decay_time(x: np.ndarray, dt: float) -> float | None:
     n = x.size
-    max_lag = n // 2
+    max_lag = min(n // 2, MAX_ACF_LAG)
     if max_lag < 4:
         return None
     env = _acf_envelope(x, max_lag)
