@@ -321,16 +321,7 @@ def build_plan(path: str | Path, *, topics: Sequence[str] | None = None,
     hashes = _recorded_hashes(bag.rosbag2_metadata)
     tracks: list[Track] = []
     per_track: list[tuple[np.ndarray, list[bytes]]] = []
-    t_first = None
-    for n in bag.topics:
-        td = bag.topics[n]
-        if len(td) and n in names:
-            t0 = int(td.log_time_ns[0])
-            t_first = t0 if t_first is None else min(t_first, t0)
-    if t_first is None:
-        what = "the selected topics have" if topics else "the bag has"
-        raise ReplayError(f"{bag.path}: {what} no messages; nothing to play")
-    t_start = t_first + int(round(start_offset * 1e9))
+    candidates = []
     for n in names:
         td = bag.topics[n]
         if n in excluded:
@@ -343,7 +334,7 @@ def build_plan(path: str | Path, *, topics: Sequence[str] | None = None,
             skipped.append(f"{n}: no schema (unknown type)")
             continue
         datas = td.raw if td.raw is not None else []
-        if td.name and not datas:
+        if not datas:
             skipped.append(f"{n} [{td.msgtype}]: message data not available")
             continue
         if any(w.startswith(f"{n}: message encoding") for w in bag.warnings):
@@ -356,6 +347,16 @@ def build_plan(path: str | Path, *, topics: Sequence[str] | None = None,
             except (ImportError, AttributeError, ValueError) as exc:
                 skipped.append(f"{n}: message type {td.msgtype} is not installed ({exc})")
                 continue
+        candidates.append((n, td, datas, cls))
+    if not candidates:
+        if not any(len(bag.topics[n]) for n in names):
+            what = "the selected topics have" if topics else "the bag has"
+            raise ReplayError(f"{bag.path}: {what} no messages; nothing to play")
+        raise ReplayError(f"{bag.path}: nothing to play ({'; '.join(skipped)})")
+    # the schedule counts from the first message that can be played (+ the offset)
+    t_first = min(int(td.log_time_ns[0]) for _, td, _, _ in candidates)
+    t_start = t_first + int(round(start_offset * 1e9))
+    for n, td, datas, cls in candidates:
         times = td.log_time_ns
         keep = times >= t_start
         if not keep.any():
