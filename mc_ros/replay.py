@@ -532,8 +532,11 @@ class Player:
         while not self.stop:
             nodes: set = set()
             unmatched = []
-            for pub, tr in zip(self.pubs, self.plan.tracks):
-                infos = self.node.get_subscriptions_info_by_topic(tr.out_name)
+            pairs = [(pub, tr.out_name) for pub, tr in zip(self.pubs, self.plan.tracks)]
+            if self.clock_pub is not None:
+                pairs.append((self.clock_pub, CLOCK_TOPIC))
+            for pub, topic in pairs:
+                infos = self.node.get_subscriptions_info_by_topic(topic)
                 infos = [i for i in infos if (i.node_namespace, i.node_name) != me]
                 for i in infos:
                     name = i.node_name
@@ -543,7 +546,7 @@ class Player:
                         nodes.add(bytes(i.endpoint_gid[:12]))
                 matched = pub.get_subscription_count()
                 if matched < len(infos):
-                    unmatched.append(f"{tr.out_name} ({matched} of {len(infos)} matched)")
+                    unmatched.append(f"{topic} ({matched} of {len(infos)} matched)")
             if len(nodes) >= n and not unmatched:
                 say(f"{len(nodes)} subscriber node(s) matched after "
                     f"{time.monotonic() - t0:.2f} s")

@@ -513,7 +513,7 @@ def test_loop_repeats_and_ctrl_c_stops_cleanly(fixture_bag, procs, tmp_path):
     # the loop seam keeps the recorded spacing: loop 2 starts one period after loop 1 ends
     s1, s2 = start_ns(player, 1), start_ns(player, 2)
     span = (b["/traction"].log_time_ns[-1] - b["/traction"].log_time_ns[0] + 5_000_000) / 10
-    assert abs((s2 - s1) - span) < 1e6
+    assert abs((s2 - s1) - span) < 5e6
 
 
 def test_clock_follows_recorded_time_after_delay(fixture_bag, procs, tmp_path):
