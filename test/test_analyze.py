@@ -234,6 +234,28 @@ def test_report_stochastic_beside_mean_field(tmp_path):
     assert "report:" in out and "stochastic" in out
 
 
+def test_sim_node_recording_table_and_report(tmp_path, capsys):
+    """The committed sim_node recording (test/data/sim_node_session, one v_u change): two
+    segments cut at the recorded event, the table and the report."""
+    from mc_ros.recording import read_bag
+
+    fixture = REPO / "test" / "data" / "sim_node_session"
+    b = read_bag(fixture)
+    (ev,) = [c for c in b.parameter_changes if c.name == "v_u"]
+    assert cli.main([str(fixture), "--report", str(tmp_path / "rep")]) == 0
+    out = capsys.readouterr().out
+    assert "report:" in out and "stochastic" in out
+    doc = json.loads((tmp_path / "rep" / "analysis.json").read_text())
+    segs = doc["segments"]
+    assert len(segs) == 2 and segs[1]["changed"] == {"v_u": ev.value}
+    origin = doc["recording"]["time_origin_ns"]
+    assert segs[1]["start"] == pytest.approx((ev.log_time_ns - origin) / 1e9, abs=1e-9)
+    # t = 0 is the sample before the first recorded one: the first sample is at one period
+    assert min(b["/x_c"].log_time_ns) - origin == 5_000_000
+    assert all(s["observed"]["class"] is not None for s in segs)
+    assert (tmp_path / "rep" / "report.md").read_text().count("![") >= 8
+
+
 # -- bad and odd input -------------------------------------------------------------------------
 
 def one_line_exit_2(*args):

@@ -176,34 +176,6 @@ def _resolve_role(bag, role: str, remap: Mapping[str, str], meta_topics: Mapping
         return None, None
 
 
-def _read_bag(path):
-    """``read_bag``, with decompression errors of a damaged chunk treated as the end of the
-    readable data (the reader's recovery), not as a crash.
-
-    Workaround: ``mc_ros.recording.reader._decompress`` lets ``zstandard.ZstdError`` (not a
-    ValueError) escape its recovery; it is wrapped for the duration of the call.
-    """
-    from ..recording import reader
-
-    orig = getattr(reader, "_decompress", None)
-    if orig is None:
-        return reader.read_bag(path)
-
-    def safe(*args, **kwargs):
-        try:
-            return orig(*args, **kwargs)
-        except (ValueError, ImportError):
-            raise
-        except Exception as exc:  # noqa: BLE001 - zstd/lz4 errors on damaged data
-            raise ValueError(f"{type(exc).__name__}: {exc}") from None
-
-    reader._decompress = safe
-    try:
-        return reader.read_bag(path)
-    finally:
-        reader._decompress = orig
-
-
 def load_recording(path: str | Path, *, topics: Mapping[str, str] | None = None,
                    params: Params | None = None, overrides: Mapping[str, float] | None = None,
                    node: str | None = None) -> Recording:
@@ -223,7 +195,7 @@ def load_recording(path: str | Path, *, topics: Mapping[str, str] | None = None,
         if role not in ALL_ROLES:
             raise RecordingInputError(f"--topic {role}=...: unknown signal; known: "
                                       f"{', '.join(ALL_ROLES)}")
-    bag = _read_bag(path)
+    bag = read_bag(path)
     meta = bag.mc_ros or {}
     warnings = list(bag.warnings)
     start, source, w = _start_params(bag.parameters, params, overrides)
