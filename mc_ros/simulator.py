@@ -2,7 +2,7 @@
 
 Two classes share the interface below; the ROS node and ``mc_simulate`` use nothing else.
 
-``StochasticSimulator(params, seed=0, sample_period=0.005, max_step=1e-4, clamped=False,
+``StochasticSimulator(params, seed=0, sample_period=0.005, max_step=2e-4, clamped=False,
 initial="free")``
     The paper's per-molecule stochastic model (numba kernel :mod:`mc_ros.kernel`, algorithm in
     docs/kernel.md). ``max_step`` [s] is the accuracy setting: the longest time the
@@ -10,7 +10,7 @@ initial="free")``
     motion, no thermal noise; for exact-statistics checks). ``initial="bound"`` starts with every
     clutch attached at zero extension instead of everything free.
 
-``MeanFieldSimulator(params, seed=0, sample_period=0.005, law="linear", rtol=1e-8, atol=1e-10,
+``MeanFieldSimulator(params, seed=0, sample_period=0.005, law="linear", rtol=1e-6, atol=1e-9,
 initial="fixed_point")``
     The ODE of Appendix A (:func:`mc_ros.model.rhs`, dimensionless) integrated with LSODA.
     ``seed`` is accepted and ignored. ``n_m``, ``n_c`` are real.
@@ -67,7 +67,7 @@ __all__ = [
 
 DEFAULT_SAMPLE_PERIOD = 0.005  # [s] (200 Hz)
 #: Default accuracy setting of the stochastic kernel [s] (passes test_kernel_convergence).
-DEFAULT_MAX_STEP = 1.0e-4
+DEFAULT_MAX_STEP = 2.0e-4
 #: Array fields of :class:`Samples`, in order.
 SAMPLE_FIELDS = ("t", "k", "n_m", "n_c", "x_c", "y", "traction", "substrate_displacement",
                  "filament_position")
@@ -433,13 +433,30 @@ class StochasticSimulator:
 MF_EXP_CAP = 40.0
 
 
+#: Width of the ramp that regularises Eq. 2's jump at stall (0 -> -v_b) for the mean-field
+#: "piecewise" law, as a fraction of f_s (the discontinuous field makes LSODA crawl).
+PIECEWISE_RAMP = 0.01
+
+
+def _motor_velocity_mf(y: float, d, law: str) -> float:
+    if law == "linear":
+        return float(motor_velocity(y, d, "linear"))
+    f = d.kappa_m * y
+    if f <= 0.0:
+        return float(d.v_u)
+    if f <= d.f_s:
+        return float(d.v_u * (1.0 - f / d.f_s))
+    return float(-d.v_b * min(1.0, (f - d.f_s) / (PIECEWISE_RAMP * d.f_s)))
+
+
 def _safe_rhs(d, law: str):
     """:func:`mc_ros.model.rhs` with the rate exponents capped at :data:`MF_EXP_CAP`.
 
     Only the arguments of the two exponentials are clipped (|kappa_c x_c| / F_b and
     |kappa_m y| / f_d); the linear terms use the true state, so below the cap this is exactly
     ``rhs``. Above it a clutch lives < 1e-17 tau, which keeps runaway trajectories finite and
-    the stiffness bounded.
+    the stiffness bounded. For ``law="piecewise"`` the back-velocity jump at stall is a ramp over
+    :data:`PIECEWISE_RAMP` f_s (Filippov limit as the width -> 0).
     """
     xcap = MF_EXP_CAP * d.F_b / d.kappa_c
     ycap = MF_EXP_CAP * d.f_d / d.kappa_m
@@ -448,11 +465,11 @@ def _safe_rhs(d, law: str):
         x, y, nm, nc = s
         xk = min(max(x, -xcap), xcap)
         yk = min(max(y, -ycap), ycap)
-        out = np.asarray(rhs((xk, yk, nm, nc), d, law), dtype=float)
+        out = np.asarray(rhs((xk, yk, nm, nc), d, "linear"), dtype=float)
         if xk != x or yk != y:
-            ddx = -nc * d.kappa_c * (x - xk) - nm * d.kappa_m * (y - yk)
-            out[0] += ddx
-            out[1] += ddx + float(motor_velocity(y, d, law) - motor_velocity(yk, d, law))
+            out[0] += -nc * d.kappa_c * (x - xk) - nm * d.kappa_m * (y - yk)
+        if law != "linear" or yk != y:
+            out[1] = _motor_velocity_mf(y, d, law) + out[0]
         return out
 
     return fun
@@ -464,7 +481,7 @@ class MeanFieldSimulator:
     model = "meanfield"
 
     def __init__(self, params: Params, seed: int = 0, sample_period: float = DEFAULT_SAMPLE_PERIOD,
-                 law: str = "linear", rtol: float = 1e-8, atol: float = 1e-10,
+                 law: str = "linear", rtol: float = 1e-6, atol: float = 1e-9,
                  initial="fixed_point"):
         if not isinstance(params, Params):
             raise ParameterError(f"params: expected a Params object, got {type(params).__name__}")
