@@ -162,6 +162,7 @@ def test_rosbags_sinusoid(tmp_path, capsys):
     assert doc["recording"]["topics"]["x_c"] == "/fa1/x_c"
     assert seg["start"] == 0.0 and seg["end"] == pytest.approx(19.99)
     assert any("missing topics" in w and "traction" in w for w in doc["warnings"])
+    assert any("ignored topics" in w and "/chatter" in w for w in doc["warnings"])
 
 
 def test_topic_remap_and_bare_mcap(tmp_path, capsys):
@@ -303,6 +304,8 @@ def test_truncated_recording(bags, tmp_path, capsys):
     assert rec["truncated"] is True and rec["bytes_lost"] > 0
     assert "recovered" in rec["recovery"]
     assert 5.0 < rec["duration_s"] < 20.0
+    assert any(w.startswith("truncated recording: data recovered up to t = ")
+               for w in doc["warnings"])
     assert doc["segments"][0]["observed"]["class"] == "sustained_oscillation"
 
 

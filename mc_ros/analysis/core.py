@@ -208,9 +208,13 @@ def classify_signals(stats: dict[str, SignalStats], sel: dict[str, np.ndarray],
     T = float(sel["t"][-1] - sel["t"][0]) if sel["t"].size > 1 else 0.0
     # 1. runaway: force balance, then drift
     ratio = None
-    if all(k in sel for k in ("traction", "n_m", "y")):
-        f_c = abs(float(np.mean(sel["traction"])))
-        f_m = abs(float(np.mean(sel["n_m"] * sel["y"]))) * float(params["kappa_m"])
+    force = sel.get("force")
+    if force is None and all(k in sel for k in ("traction", "n_m", "y")) and \
+            sel["traction"].size == sel["n_m"].size == sel["y"].size > 1:
+        force = sel
+    if force is not None:
+        f_c = abs(float(np.mean(force["traction"])))
+        f_m = abs(float(np.mean(force["n_m"] * force["y"]))) * float(params["kappa_m"])
         if f_m > 0:
             ratio = f_c / f_m
     ev["clutch_force_fraction"] = ratio
@@ -465,11 +469,25 @@ def _segments(rec: Recording, bounds: list[dict], rule: Rule, predict_: bool,
             sel[role] = s.values[mask]
             if role in ROLES:
                 stats[role] = signal_stats(s.t[mask], s.values[mask])
-        # align the force-balance inputs on x_c's samples when their stamps differ
-        for role in ("traction", "n_m", "y"):
-            s = rec.signals.get(role)
-            if s is not None and sel.get(role) is not None and sel[role].size != sel["t"].size:
-                sel[role] = np.interp(sel["t"], s.t, s.values)
+        # force-balance inputs on x_c's samples (interpolated when their stamps differ),
+        # only where all three were recorded (a truncated topic ends early)
+        if all(r in rec.signals for r in ("traction", "n_m", "y")) and sel["t"].size:
+            ok = np.ones(sel["t"].size, dtype=bool)
+            force = {}
+            for role in ("traction", "n_m", "y"):
+                s = rec.signals[role]
+                same = sel[role].size == sel["t"].size and s.t.size and np.array_equal(
+                    s.t[(s.t >= t_from) & ((s.t <= b["end"]) if last else (s.t < b["end"]))],
+                    sel["t"])
+                if same:
+                    force[role] = sel[role]
+                elif s.t.size:
+                    force[role] = np.interp(sel["t"], s.t, s.values)
+                    ok &= (sel["t"] >= s.t[0]) & (sel["t"] <= s.t[-1])
+                else:
+                    ok[:] = False
+            if np.count_nonzero(ok) >= 2:
+                sel["force"] = {r: v[ok] for r, v in force.items()}
         cls, ev = classify_signals(stats, sel, b["parameters"], rule)
         agrees, agreement = _agreement(cls, stats, pred, rec.model, rule)
         n = int(sel["t"].size)

@@ -249,6 +249,18 @@ def load_recording(path: str | Path, *, topics: Mapping[str, str] | None = None,
     if missing:
         warnings.append("missing topics (not analysed): " + ", ".join(missing))
     unknown = sorted(n for n in bag.topics if n not in used.values() and n not in KNOWN_EXTRA)
+    if unknown:
+        warnings.append("ignored topics (not analysed): " + ", ".join(unknown))
+    if bag.truncated:
+        ends = [float(sg.t[-1]) for sg in signals.values() if len(sg)]
+        counted = (bag.rosbag2_metadata or {}).get("message_count")
+        lost = ""
+        if isinstance(counted, int) and counted > bag.message_count:
+            lost = (f"; metadata.yaml had counted {counted} messages at its last update: "
+                    f"at least {counted - bag.message_count} lost")
+        warnings.append(f"truncated recording: data recovered up to t = "
+                        f"{max(ends) if ends else 0.0:.3f} s (every signal up to "
+                        f"{min(ends) if ends else 0.0:.3f} s){lost}")
     # -- parameter changes ---------------------------------------------------------------------
     changes, ignored = _changes(bag, origin, node or meta.get("node"))
     return Recording(
