@@ -22,7 +22,9 @@ session:
 
 A change at ``t_s`` takes effect from the sample after ``round(t_s / sample_period)``: the
 simulator is advanced to that grid point, ``set_params`` is called, and the event is logged at
-the next sample's stamp. This is what ``mc_simulate --out x.mcap`` is meant to call.
+the next sample's stamp. ``mc_simulate --out x.mcap`` writes single-parameter sessions with
+its own writer (same streams and ``mc_ros`` record); sessions with parameter changes come from
+here (a ``--change`` option of mc_simulate would call :func:`record_session`).
 
 No rclpy import: the ParameterEvent CDR encoder is here (:func:`parameter_event_cdr`, tested
 byte-for-byte against ``rclpy.serialization.serialize_message``).
