@@ -29,7 +29,7 @@ from .params import Params
 __all__ = ["Trajectory", "TrajectoryClass", "integrate", "classify", "limit_cycle_measure",
            "initial_state"]
 
-METHODS = ("LSODA", "Radau", "BDF")
+METHODS = ("LSODA", "Radau", "BDF", "RK45")
 
 
 @dataclass
@@ -100,6 +100,10 @@ def integrate(p: Params, t_end: float, state0: np.ndarray | None = None, *,
     x_big = runaway_factor * max(_x_scale(p), abs(s0[0]), 1.0)
 
     f = _fast_rhs(d, law)
+    if law == "piecewise" and method == "LSODA":
+        # the fixed point sits on the kink of Eq. (piecewise): implicit/LSODA steps chatter
+        # there for ever, an explicit Runge-Kutta method steps across it
+        method, rtol = "RK45", max(rtol, 1e-6)
 
     # Runaway: |x_c| far beyond its natural scale, or a clutch load of 30 F_b (every bond
     # ruptures within e^-30 tau); beyond that the ODE is only stiffness, no new physics.
@@ -194,6 +198,8 @@ def classify(p: Params, *, law: str = "linear", method: str = "LSODA", rtol: flo
     """
     d = p.dimensionless()
     res = model.analyse(p)
+    # "settled": deviation below this fraction of the initial one (above the solver's noise)
+    settle_tol = 1e-9 if law == "linear" else 1e-2  # piecewise: RK45 chatters at the kink
     if res.oscillation_frequency_hz:
         period_tau = 1.0 / (res.oscillation_frequency_hz * d.tau)
         chunk = max(20 * period_tau, 200.0) * d.tau
@@ -224,8 +230,9 @@ def classify(p: Params, *, law: str = "linear", method: str = "LSODA", rtol: flo
         half = tr.x_c[tr.x_c.size // 2:]
         amp = 0.5 * (np.max(half) - np.min(half))
         amps.append(amp)
-        if x0 is not None and np.max(np.abs(half - x0)) < 1e-9 * dev0:
-            break  # settled
+        if x0 is not None and (np.max(np.abs(half - x0)) < settle_tol * dev0
+                               or amp < settle_tol * dev0):
+            break  # settled (at the fixed point, or at the stall kink of the piecewise law)
         if len(amps) >= 3 and amps[-1] > 0:
             r1 = abs(amps[-1] / amps[-2] - 1)
             r2 = abs(amps[-2] / amps[-3] - 1)
@@ -242,7 +249,8 @@ def classify(p: Params, *, law: str = "linear", method: str = "LSODA", rtol: flo
         else:
             n_sc = _sign_changes(x - x0, 1e-8 * dev0)
             tail = x[x.size * 3 // 4:]
-            settled = np.max(np.abs(tail - x0)) < 1e-3 * dev0
+            settled = (np.max(np.abs(tail - x0)) < 1e-3 * dev0
+                       or 0.5 * np.ptp(tail) < settle_tol * dev0)
             decaying = len(amps) >= 3 and amps[-1] < amps[-2] < amps[-3]
             if settled or decaying:
                 out = TrajectoryClass("decaying_oscillation" if n_sc >= 3 else "steady",

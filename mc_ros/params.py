@@ -104,7 +104,7 @@ PARAM_SPECS: dict[str, ParamSpec] = {s.name: s for s in _SPECS}
 #: Keys that may appear beside the model parameters in a ROS parameter file (node settings).
 NON_MODEL_KEYS = frozenset({
     "seed", "model", "publish_rate", "real_time_factor", "frame_id", "record", "record_dir",
-    "use_sim_time", "force_velocity", "sample_period",
+    "use_sim_time", "force_velocity", "sample_period", "tick_rate",
 })
 
 

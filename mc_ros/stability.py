@@ -43,8 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="integrate the ODE and classify the trajectory")
     ap.add_argument("--force-velocity", choices=("linear", "piecewise"), default="linear",
                     help="force-velocity law for --integrate (default linear, as Appendix A)")
-    ap.add_argument("--method", choices=("LSODA", "Radau", "BDF"), default="LSODA",
-                    help="scipy solver for --integrate")
+    ap.add_argument("--method", choices=("LSODA", "Radau", "BDF", "RK45"), default="LSODA",
+                    help="scipy solver for --integrate (the piecewise law always uses RK45)")
     return ap
 
 

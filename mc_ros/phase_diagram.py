@@ -1,0 +1,284 @@
+"""``mc_phase_diagram``: the paper's phase diagrams and limit-cycle maps, as data and figures.
+
+Figures (numbered in the order they appear in the paper's source):
+
+* ``fig3a``  N_c-v_u plane (N_c in [0.5, 15], v_u in [0, 9.26 um/s]), Table 1 defaults
+* ``fig5``   N_c-v_u slices at turnover Omega = 0.1 and 0.2 (v_u in [0, 6 um/s])
+* ``fig6``   N_m-N_c plane at v_u~ = 1
+* ``fig7a``  v_u-f_d plane for k_off = 0 (preset fig7_koff0, inferred scales)
+* ``fig9a``  limit-cycle frequency [Hz] and x_c amplitude [m] over v_u-Omega at N_c = 10
+  (integrated cycle by cycle, with a progress bar; the paper does not name the axes, see
+  docs/paper_deviations.md)
+
+Any other plane: ``--x NAME LO HI --y NAME LO HI`` with SI values (``Omega`` is accepted as a
+pseudo-parameter: omega_a = Omega omega_d0 / (1 - Omega)). Every figure writes
+``<name>.npz`` (axes, phase codes, names, linear frequency, parameters) and ``<name>.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from . import model
+from .params import PARAM_SPECS, ParameterError, Params, load_params, parse_overrides
+
+EXIT_USAGE = 2
+PSEUDO = ("Omega",)
+UNITS = {"v_u": (1e-6, "um/s"), "f_d": (1e-12, "pN"), "v_b": (1e-6, "um/s"),
+         "f_s": (1e-12, "pN"), "F_b": (1e-12, "pN")}
+
+
+def _si_axes(p: Params, axes: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Translate pseudo-parameters (Omega) into model parameters."""
+    out = {}
+    for k, v in axes.items():
+        if k == "Omega":
+            out["omega_a"] = v * p.omega_d0 / (1.0 - v)
+        elif k in PARAM_SPECS:
+            out[k] = v
+        else:
+            raise ParameterError(f"unknown axis parameter {k!r}; known: "
+                                 f"{', '.join(list(PARAM_SPECS) + list(PSEUDO))}")
+    return out
+
+
+def compute(p: Params, xname: str, xs: np.ndarray, yname: str, ys: np.ndarray) -> dict:
+    """Phase codes on the (x, y) grid; result arrays have shape (len(ys), len(xs))."""
+    xs, ys = np.asarray(xs, float), np.asarray(ys, float)
+    X, Y = np.meshgrid(xs, ys)
+    values = _si_axes(p, {xname: X.ravel(), yname: Y.ravel()})
+    d = model._dimensionless_grid(p, values)
+    if np.all(np.asarray(d.k_off) == 0):
+        J = model.jacobian_koff0(d)
+        A, B, C = model._char_coeffs(J)
+        code = model.phase_codes_koff0(A, B, C, J)
+        hopf = model.hopf_function_koff0(A, B, C)
+        disc = model.discriminant_cubic(A, B, C)
+        freq = np.sqrt(np.maximum(B, 0))
+    else:
+        fp = model.fixed_point(d)
+        J = model.jacobian(d, fp)
+        A, B, C, D = model._char_coeffs4(J)
+        code = model.phase_codes(A, B, C, D, fp.exists, J)
+        hopf = np.where(C > 0, model.hopf_function(A, B, C, D), np.nan)
+        disc = model.discriminant(A, B, C, D)
+        with np.errstate(invalid="ignore"):
+            freq = np.sqrt(C / A)
+    om = np.broadcast_to(1.0 / np.asarray(d.tau), code.shape)
+    freq_hz = np.where(np.isin(code, (1, 2)), freq * om / (2 * np.pi), np.nan)
+    shape = X.shape
+    return {"x_name": xname, "y_name": yname, "x": xs, "y": ys,
+            "phase": code.reshape(shape).astype(np.int8), "phase_names": np.array(list(model.PHASES)),
+            "hopf_function": hopf.reshape(shape), "discriminant": disc.reshape(shape),
+            "linear_frequency_hz": freq_hz.reshape(shape),
+            "saddle_node_N_c": float(model.saddle_node_N_c(p.dimensionless())),
+            "params_json": json.dumps(p.to_dict())}
+
+
+class Progress:
+    """A one-line progress bar on stderr (silent when not a terminal unless forced)."""
+
+    def __init__(self, total: int, label: str, stream=sys.stderr, force: bool = False):
+        self.total, self.label, self.stream = max(total, 1), label, stream
+        self.enabled = force or getattr(stream, "isatty", lambda: False)()
+        self.t0 = time.monotonic()
+        self.done = 0
+
+    def step(self, n: int = 1) -> None:
+        self.done += n
+        if not self.enabled:
+            return
+        frac = self.done / self.total
+        el = time.monotonic() - self.t0
+        eta = el / frac - el if frac > 0 else 0.0
+        bar = "#" * int(30 * frac)
+        self.stream.write(f"\r{self.label} [{bar:<30}] {self.done}/{self.total} "
+                          f"{el:5.0f}s elapsed, {eta:5.0f}s left")
+        if self.done >= self.total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def limit_cycle_map(p: Params, xname: str, xs, yname: str, ys, progress: bool = True,
+                    rtol: float = 1e-8) -> dict:
+    """Frequency [Hz] and x_c amplitude [m] (half peak-to-peak) of the limit cycle at every
+    US point of the grid (NaN elsewhere), by integration (:func:`mc_ros.dynamics.classify`)."""
+    from . import dynamics
+
+    base = compute(p, xname, xs, yname, ys)
+    code = base["phase"]
+    todo = np.argwhere(code == 2)
+    freq = np.full(code.shape, np.nan)
+    amp = np.full(code.shape, np.nan)
+    bar = Progress(len(todo), "limit cycles", force=progress is True and sys.stderr.isatty())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for i, j in todo:
+            vals = _si_axes(p, {xname: np.array(base["x"][j]), yname: np.array(base["y"][i])})
+            q = p.replace(**{k: float(v) for k, v in vals.items()})
+            tc = dynamics.classify(q, rtol=rtol, cycle_tol=1e-3, max_periods=600)
+            if tc.cls == "limit_cycle" and tc.frequency_hz:
+                freq[i, j], amp[i, j] = tc.frequency_hz, tc.amplitude_x_c
+            bar.step()
+    base.update(limit_cycle_frequency_hz=freq, limit_cycle_amplitude_x_c=amp)
+    return base
+
+
+def _axis(name: str, v: np.ndarray) -> tuple[np.ndarray, str]:
+    scale, unit = UNITS.get(name, (1.0, PARAM_SPECS[name].unit if name in PARAM_SPECS else "1"))
+    return v / scale, f"{name} [{unit}]"
+
+
+def plot_phases(data: dict, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    x, xl = _axis(data["x_name"], data["x"])
+    y, yl = _axis(data["y_name"], data["y"])
+    cmap = ListedColormap(list(model.PHASES.values()))
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    ax.pcolormesh(x, y, data["phase"], cmap=cmap, vmin=-0.5, vmax=3.5, shading="nearest")
+    with np.errstate(invalid="ignore"):
+        ax.contour(x, y, data["hopf_function"], levels=[0], colors="k", linewidths=1)
+        # node/spiral boundary (Eq. pbnosp) drawn where the phase changes between node and
+        # spiral; the raw discriminant loses all digits where exp(f_s/f_d) is huge
+        spiral = np.isin(data["phase"], (1, 2)).astype(float)
+        ax.contour(x, y, spiral, levels=[0.5], colors="w", linewidths=0.8, linestyles="--")
+    if "N_c" in (data["x_name"], data["y_name"]) and data["saddle_node_N_c"] > 0:
+        sn = data["saddle_node_N_c"]
+        (ax.axvline if data["x_name"] == "N_c" else ax.axhline)(sn, color="k", ls=":", lw=1)
+    ax.set_xlabel(xl)
+    ax.set_ylabel(yl)
+    ax.set_title(title, fontsize=9)
+    ax.legend(handles=[Patch(color=c, label=k) for k, c in model.PHASES.items()],
+              loc="upper right", fontsize=7, framealpha=0.8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_cycle_maps(data: dict, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x, xl = _axis(data["x_name"], data["x"])
+    y, yl = _axis(data["y_name"], data["y"])
+    fig, axs = plt.subplots(1, 2, figsize=(10, 4))
+    for ax, key, lab, sc in ((axs[0], "limit_cycle_frequency_hz", "frequency [Hz]", 1.0),
+                             (axs[1], "limit_cycle_amplitude_x_c", "x_c amplitude [nm]", 1e9)):
+        m = ax.pcolormesh(x, y, data[key] * sc, shading="nearest", cmap="viridis")
+        fig.colorbar(m, ax=ax, label=lab)
+        with np.errstate(invalid="ignore"):
+            ax.contour(x, y, data["hopf_function"], levels=[0], colors="k", linewidths=1)
+        ax.set_xlabel(xl)
+        ax.set_ylabel(yl)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def figure_specs(n: int) -> dict:
+    """The paper's planes: name -> (params, x axis, y axis, title)."""
+    P = Params()
+    p7, _ = load_params("fig7_koff0")
+    lin = np.linspace
+    om_n = max(n // 20, 12)
+    return {
+        "fig3a": (P, ("N_c", lin(0.5, 15, n)), ("v_u", lin(0, 9.26e-6, n)),
+                  "Fig. 3a: N_c-v_u plane, Table 1"),
+        "fig5_omega0.1": (P.replace(omega_a=350 * 0.1 / 0.9), ("N_c", lin(0.5, 15, n)),
+                          ("v_u", lin(0, 6e-6, n)), "Fig. 5: Omega = 0.1"),
+        "fig5_omega0.2": (P.replace(omega_a=350 * 0.2 / 0.8), ("N_c", lin(0.5, 15, n)),
+                          ("v_u", lin(0, 6e-6, n)), "Fig. 5: Omega = 0.2"),
+        "fig6": (P.replace(v_u=P.v0), ("N_c", lin(0.5, 20, n)), ("N_m", lin(1, 200, n)),
+                 "Fig. 6: N_m-N_c plane at v_u~ = 1"),
+        "fig7a": (p7, ("v_u", lin(0, 2.75e-6, n)), ("f_d", lin(0.05e-12, 3.75e-12, n)),
+                  "Fig. 7a: k_off = 0, v_u-f_d plane (inferred scales)"),
+        "fig9a": (P.replace(N_c=10.0), ("v_u", lin(0.1e-6, 2.0e-6, om_n)),
+                  ("Omega", lin(0.05, 0.3, om_n)),
+                  "Fig. 9a: limit cycles at N_c = 10 (axes v_u, Omega: inferred)"),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="mc_phase_diagram", description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="\n\n".join(__doc__.split("\n\n")[1:]))
+    ap.add_argument("overrides", nargs="*", metavar="name=value", help="SI parameter overrides")
+    ap.add_argument("--params-file", metavar="YAML", help="ROS 2 parameter file or preset name")
+    ap.add_argument("--figure", action="append", default=None,
+                    help="fig3a, fig5, fig6, fig7a, fig9a or all (repeatable; default fig3a)")
+    ap.add_argument("--x", nargs=3, metavar=("NAME", "LO", "HI"), help="custom x axis (SI)")
+    ap.add_argument("--y", nargs=3, metavar=("NAME", "LO", "HI"), help="custom y axis (SI)")
+    ap.add_argument("-n", "--points", type=int, default=400, help="grid points per axis")
+    ap.add_argument("--out", default="phase_diagrams", help="output directory")
+    ap.add_argument("--no-plot", action="store_true", help="write data only")
+    args = ap.parse_args(argv)
+    try:
+        if args.points < 2 or args.points > 4000:
+            raise ParameterError(f"--points = {args.points} out of range [2, 4000]")
+        jobs = _jobs(args)
+    except (ParameterError, ValueError) as exc:
+        print(f"mc_phase_diagram: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for name, (p, (xn, xs), (yn, ys), title) in jobs.items():
+        cycles = name.startswith("fig9a")
+        data = limit_cycle_map(p, xn, xs, yn, ys) if cycles else compute(p, xn, xs, yn, ys)
+        np.savez_compressed(out / f"{name}.npz", **data)
+        if not args.no_plot:
+            (plot_cycle_maps if cycles else plot_phases)(data, out / f"{name}.png", title)
+        print(f"{name}: {out / name}.npz" + ("" if args.no_plot else f", {out / name}.png"))
+    return 0
+
+
+def _jobs(args) -> dict:
+    if args.x or args.y:
+        if not (args.x and args.y):
+            raise ParameterError("--x and --y go together")
+        p, _ = load_params(args.params_file, args.overrides)
+        axes = []
+        for name, lo, hi in (args.x, args.y):
+            lo_f, hi_f = float(lo), float(hi)
+            if not (math.isfinite(lo_f) and math.isfinite(hi_f) and lo_f < hi_f):
+                raise ParameterError(f"axis {name}: need finite LO < HI, got {lo} {hi}")
+            _si_axes(p, {name: np.array([lo_f])})
+            axes.append((name, np.linspace(lo_f, hi_f, args.points)))
+        return {f"{axes[0][0]}_{axes[1][0]}": (p, axes[0], axes[1], "custom plane")}
+    specs = figure_specs(args.points)
+    wanted = args.figure or ["fig3a"]
+    if "all" in wanted:
+        wanted = ["fig3a", "fig5", "fig6", "fig7a", "fig9a"]
+    jobs = {}
+    for w in wanted:
+        keys = [k for k in specs if k == w or k.startswith(w + "_")]
+        if not keys:
+            raise ParameterError(f"unknown figure {w!r}; known: fig3a, fig5, fig6, fig7a, fig9a, all")
+        for k in keys:
+            p, xa, ya, title = specs[k]
+            if args.params_file:
+                p = load_params(args.params_file)[0]
+            p = p.replace(**parse_overrides(args.overrides))
+            jobs[k] = (p, xa, ya, title)
+    return jobs
+
+
+if __name__ == "__main__":
+    sys.exit(main())
