@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ..params import PARAM_SPECS, Params
+from ..params import Params
 from .recording import ROLES, Recording, load_recording
 from .signals import SignalStats, signal_stats
 
