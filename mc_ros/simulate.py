@@ -311,7 +311,10 @@ def run(args) -> dict:
 
 def main(argv=None) -> int:
     ap = build_parser()
-    args = ap.parse_args(argv)
+    try:
+        args = ap.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2, one line already printed)
+        return int(exc.code or 0)
     try:
         summary = run(args)
     except (ParameterError, SimulateError) as exc:

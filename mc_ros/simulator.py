@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import copy
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -597,11 +598,13 @@ class MeanFieldSimulator:
             else:
                 t_eval = np.append(t_eval, tau_end)
             t_eval = np.minimum(t_eval, tau_end)
-            sol = solve_ivp(_safe_rhs(d, self.law), (0.0, tau_end), s0, method="LSODA",
-                            t_eval=t_eval, rtol=self.rtol, atol=self.atol)
-            if sol.status < 0 or sol.y.shape[1] != t_eval.size:
-                sol = solve_ivp(_safe_rhs(d, self.law), (0.0, tau_end), s0, method="Radau",
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # LSODA's stiffness notes; failures are checked
+                sol = solve_ivp(_safe_rhs(d, self.law), (0.0, tau_end), s0, method="LSODA",
                                 t_eval=t_eval, rtol=self.rtol, atol=self.atol)
+                if sol.status < 0 or sol.y.shape[1] != t_eval.size:
+                    sol = solve_ivp(_safe_rhs(d, self.law), (0.0, tau_end), s0, method="Radau",
+                                    t_eval=t_eval, rtol=self.rtol, atol=self.atol)
             Y = sol.y.T * scale
             if Y.shape[0] != t_eval.size or not np.all(np.isfinite(Y)):
                 raise RuntimeError(f"mean-field integration failed at t = {c.t:g} s: "
