@@ -1,0 +1,54 @@
+"""The layer rules of docs/architecture.md, checked on the real import graph."""
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+PKG = Path(__file__).resolve().parent.parent / "mc_ros"
+
+# module -> top-level packages it must not pull in (transitively)
+FORBIDDEN = {
+    "mc_ros.params": ("rclpy", "numba", "mcap", "matplotlib"),
+    "mc_ros.model": ("rclpy", "numba", "mcap", "matplotlib"),
+    "mc_ros.dynamics": ("rclpy", "numba", "mcap"),
+    "mc_ros.stability": ("rclpy", "numba", "mcap"),
+    "mc_ros.phase_diagram": ("rclpy", "numba", "mcap"),
+    "mc_ros.kernel": ("rclpy", "mcap"),
+    "mc_ros.simulator": ("rclpy",),
+    "mc_ros.simulate": ("rclpy",),
+    "mc_ros.recording": ("rclpy",),
+    "mc_ros.analysis": ("rclpy",),
+    "mc_ros.analyze": ("rclpy",),
+    "mc_ros.session": ("rclpy",),
+}
+
+
+@pytest.mark.parametrize("module", sorted(FORBIDDEN))
+def test_module_does_not_import_lower_layer_forbidden_packages(module):
+    code = (f"import sys, {module}\n"
+            f"bad = [m for m in {FORBIDDEN[module]!r} if m in sys.modules]\n"
+            "print(','.join(bad))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, check=True).stdout.strip()
+    assert out == "", f"{module} imports {out}"
+
+
+def test_nothing_imports_the_node():
+    for path in PKG.rglob("*.py"):
+        if path.name == "node.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                bad = [a.name for a in node.names if a.name.startswith("mc_ros.node")]
+            elif isinstance(node, ast.ImportFrom):
+                mod = node.module or ""
+                bad = [mod] if (mod.startswith("mc_ros.node") or (node.level and mod == "node")
+                                or (mod == "mc_ros" and any(a.name == "node" for a in node.names))
+                                or (node.level and not mod
+                                    and any(a.name == "node" for a in node.names))) else []
+            else:
+                continue
+            assert not bad, f"{path} imports the node"
