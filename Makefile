@@ -1,7 +1,7 @@
 # mc_ros developer entry points.  See README.md.
 #
 #   make venv   create .venv (python3 -m venv) with requirements.txt + this package (editable)
-#   make run    run the main job ($(RUN_CMD)) on its built-in defaults
+#   make run    run the main job ($(RUN_CMD): sim_node) on its built-in defaults; Ctrl-C stops it
 #   make test   run the test suite
 #
 # The venv is rebuilt only when requirements.txt, setup.py, setup.cfg or package.xml change
@@ -13,8 +13,9 @@ VPY     := $(VENV)/bin/python
 STAMP   := $(VENV)/.mc_ros.stamp
 PIP     := $(VPY) -m pip --disable-pip-version-check
 
-# The main job.  One-line change when the node becomes the default: $(VENV)/bin/sim_node
-RUN_CMD ?= $(VENV)/bin/mc_stability
+# The main job: the node on its built-in default (stochastic model, config/stochastic_cycles.yaml).
+# Other entry points: make run RUN_CMD=.venv/bin/mc_stability
+RUN_CMD ?= $(VENV)/bin/sim_node
 ARGS    ?=
 
 # Loopback only: never let DDS discovery leave this machine.
