@@ -32,7 +32,8 @@ Molecules are identical, so attached molecules are stored compactly: the first `
 of ``bm`` are the anchors of the attached motors (``y_i = X - bm[i]``), likewise ``ac`` for
 clutches (``x_i = X - ac[j]``). Moving the filament is then O(1); the rate pass is
 O(n_m + n_c) per stop. The filament coordinate is re-based (anchors shifted by X, X -> 0, which
-leaves every ``X - b`` bit-identical) whenever |X| > 100 nm so that precision never degrades.
+leaves every ``X - b`` bit-identical) whenever |X| > 100 nm (or |X| kappa / force-scale > 50)
+so that precision never degrades and the load factors cannot overflow.
 
 Exponents of the load-dependent rates are clipped at :data:`EXP_CAP` (a lifetime below
 1e-20 s, i.e. immediate rupture), so runaway extensions give finite numbers: the molecule
@@ -202,6 +203,19 @@ def run_segments(rng, par, bm, ac, ist, fst, seg, rec, out, rate_d, rate_s, rate
     N_m = ist[2]
     N_c = ist[3]
     X = fst[0]
+    # re-base threshold: |X| <= 100 nm and |c X| <= 50 for both load factors (no overflow)
+    rebase = _REBASE
+    if c_m * rebase > EXP_CAP:
+        rebase = EXP_CAP / c_m
+    if c_c * rebase > EXP_CAP:
+        rebase = EXP_CAP / c_c
+    if abs(X) > rebase:
+        for i in range(n_m):
+            bm[i] -= X
+        for j in range(n_c):
+            ac[j] -= X
+        fst[1] += X
+        X = 0.0
     for i in range(n_m):
         _anchor_factors(bm[i], c_m, qp_m, qn_m, i)
     for j in range(n_c):
@@ -361,7 +375,7 @@ def run_segments(rng, par, bm, ac, ist, fst, seg, rec, out, rate_d, rate_s, rate
                                 c_cd += 1
 
             # ---- keep the filament coordinate small (every X - anchor stays bit-exact) -----
-            if abs(X) > _REBASE:
+            if abs(X) > rebase:
                 for i in range(n_m):
                     bm[i] -= X
                     _anchor_factors(bm[i], c_m, qp_m, qn_m, i)

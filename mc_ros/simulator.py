@@ -531,8 +531,9 @@ class MeanFieldSimulator:
         if self.initial == "empty":
             return np.zeros(4)
         d = p.dimensionless()
-        fp = fixed_point(d)
-        if bool(fp.exists):
+        with np.errstate(all="ignore"):  # extreme parameters: exp(f_s/f_d) may overflow
+            fp = fixed_point(d)
+        if bool(fp.exists) and np.all(np.isfinite(fp.as_array())):
             # 5 % less clutch load than the fixed point, so that oscillations can develop
             return np.array([0.95 * float(fp.x_c) * d.l0, float(fp.y) * d.l0, float(fp.n_m),
                              float(fp.n_c)])

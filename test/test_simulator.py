@@ -212,3 +212,22 @@ def test_meanfield_runaway_is_finite_and_reported():
     ev = mf.set_params(p.replace(N_m=0.5))
     assert any("N_m" in e for e in ev)
     assert np.all(np.isfinite(mf.advance(1.0).n_m))
+
+
+def test_extreme_parameters_stay_finite():
+    """Rates, forces, stiffnesses and friction each drawn over 6 decades around Table 1 (and
+    k_off = 0 sometimes): neither model ever returns NaN/inf nor raises (no overflow)."""
+    rng = np.random.default_rng(12345)
+    names = ["v_u", "v_b", "omega_a", "omega_d0", "k_on", "k_off", "f_s", "f_d", "F_b",
+             "kappa_m", "kappa_c", "Gamma"]
+    for trial in range(12):
+        ch = {n: min(float(getattr(T1, n) * 10 ** rng.uniform(-3, 3)), 1.0) if n in ("v_u", "v_b")
+              else float(getattr(T1, n) * 10 ** rng.uniform(-3, 3)) for n in names}
+        ch["N_m"], ch["N_c"] = float(rng.integers(1, 100)), float(rng.integers(1, 20))
+        if trial % 3 == 0:
+            ch["k_off"] = 0.0
+        p = T1.replace(**ch)
+        for sim in (StochasticSimulator(p, seed=trial), MeanFieldSimulator(p)):
+            s = Samples.concatenate([sim.advance(0.05), sim.advance(0.05)])
+            for f in SAMPLE_FIELDS:
+                assert np.all(np.isfinite(getattr(s, f))), (trial, sim.model, f, ch)
