@@ -52,7 +52,7 @@ from numba import njit
 
 __all__ = [
     "EXP_CAP", "PAR", "IST", "FST", "OUT", "pack_params", "new_state", "run_segments",
-    "step_rate", "motor_renewal_clamped",
+    "motor_renewal_clamped",
 ]
 
 #: Cap on the exponents kappa |extension| / force-scale of the detachment rates.
@@ -115,21 +115,6 @@ def new_state(N_m: int, N_c: int, clutches_bound: bool = False):
     if clutches_bound:
         ist[IST["n_c"]] = int(N_c)
     return bm, ac, ist, fst
-
-
-@njit(cache=True, inline="always")
-def step_rate(y, kappa_m, f_s, v_u, v_b, sigma):
-    """Signed stepping rate of a motor with extension y: > 0 forward (+sigma), < 0 backward.
-
-    Eq. 2 with the load f = kappa_m y: v_u for f <= 0, v_u (1 - f/f_s) for 0 < f <= f_s,
-    and a back step (-sigma) at rate v_b/sigma for f > f_s.
-    """
-    f = kappa_m * y
-    if f <= 0.0:
-        return v_u / sigma
-    if f <= f_s:
-        return v_u * (1.0 - f / f_s) / sigma
-    return -v_b / sigma
 
 
 @njit(cache=True, inline="always")
