@@ -67,7 +67,7 @@ class TrajectoryClass:
 def _x_scale(p: Params) -> float:
     """Natural clutch-extension scale n_m0 f_s / (N_c kappa_c) (dimensionless)."""
     d = p.dimensionless()
-    n_m0 = d.omega * d.N_m / (d.omega + np.exp(d.f_s / d.f_d))
+    n_m0 = float(model._n_m0(d))
     return float(n_m0 * d.f_s / (d.N_c * d.kappa_c))
 
 
@@ -81,7 +81,7 @@ def initial_state(p: Params, perturbation: float = 0.05) -> np.ndarray:
         s[0] *= 1 + perturbation
         s[2] *= 1 + perturbation
         return s
-    n_m0 = d.omega * d.N_m / (d.omega + np.exp(d.f_s / d.f_d))
+    n_m0 = float(model._n_m0(d))
     return np.array([0.0, 0.0, n_m0, d.N_c])
 
 

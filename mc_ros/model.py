@@ -96,7 +96,7 @@ def _a(d: Dimensionless):
 
 
 def _n_m0(d: Dimensionless):
-    return d.omega * d.N_m / (d.omega + np.exp(d.f_s / d.f_d))
+    return d.omega * d.N_m / (d.omega + _exp(d.f_s / d.f_d))
 
 
 def _n_c_max(d: Dimensionless):
@@ -223,7 +223,7 @@ def jacobian(d: Dimensionless, fp: FixedPoint | None = None) -> np.ndarray:
     """
     fp = fp if fp is not None else fixed_point(d)
     n, m = fp.n_c, fp.n_m
-    E1 = np.exp(d.f_s / d.f_d)
+    E1 = _exp(d.f_s / d.f_d)
     with np.errstate(all="ignore"):
         E2 = _exp(m * d.f_s / (n * d.F_b))
         J13 = m * d.f_s / n  # d(dx/dt)/dn_c = -kappa_c x_c0
@@ -247,7 +247,7 @@ def jacobian(d: Dimensionless, fp: FixedPoint | None = None) -> np.ndarray:
 def jacobian_koff0(d: Dimensionless) -> np.ndarray:
     """Jacobian of the k_off = 0 system (Appendix D, epsilon = 1), order ``(x_c, y, n_m)``."""
     m = _n_m0(d)
-    E1 = np.exp(d.f_s / d.f_d)
+    E1 = _exp(d.f_s / d.f_d)
     shape = np.broadcast_shapes(np.shape(m), np.shape(d.v_u), np.shape(d.N_c))
     J = np.zeros(shape + (3, 3))
     J[..., 0, 0] = -d.N_c * d.kappa_c
@@ -323,7 +323,7 @@ def coefficients_closed_form(d: Dimensionless, fp: FixedPoint | None = None):
     n, m = fp.n_c, fp.n_m
     kon, koff, Fb, fd, fs = d.k_on, d.k_off, d.F_b, d.f_d, d.f_s
     kc, km, vu, w = d.kappa_c, d.kappa_m, d.v_u, d.omega
-    E1 = np.exp(fs / fd)
+    E1 = _exp(fs / fd)
     with np.errstate(all="ignore"):
         E2 = _exp(m * fs / (n * Fb))
     E12 = E1 * E2
@@ -353,7 +353,7 @@ def coefficients_koff0(d: Dimensionless):
 def coefficients_koff0_closed_form(d: Dimensionless, epsilon: float = 1.0):
     """(A', B', C') as printed in Appendix D; they match the Jacobian for epsilon = 1."""
     m = _n_m0(d)
-    E1 = np.exp(d.f_s / d.f_d)
+    E1 = _exp(d.f_s / d.f_d)
     kc, km, vu, fs, Nc, e2 = d.kappa_c, d.kappa_m, d.v_u, d.f_s, d.N_c, epsilon ** 2
     A = d.omega + E1 + (Nc * kc + m * km) / e2 + vu * km / fs
     B = (vu * km * Nc * kc / (fs * e2) + (d.omega + E1) * (vu * km / fs + Nc * kc / e2 + m * km / e2)

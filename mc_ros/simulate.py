@@ -6,6 +6,7 @@ Examples::
     mc_simulate N_c=10 v_u=6.17e-7 --duration 30 --out run.csv    # overrides in SI units
     mc_simulate --params-file stochastic_cycles --duration 120 --out cycles.npz
     mc_simulate --model meanfield N_c=4 --duration 5 --out lc.npz
+    mc_simulate --model meanfield N_c=10 v_u=6e-7 --duration 20 --change 10:v_u=1.2e-6 --out s.mcap
     python -m mc_ros.simulate --help
 
 Outputs, chosen by the extension of ``--out``:
@@ -124,6 +125,21 @@ class McapWriter:
     def write(self, s: Samples) -> None:
         self.samples.write(s)
 
+    def parameter_change(self, k_next: int, changes: dict) -> None:
+        """Record a ``/parameter_events`` message as sim_node does, stamped at sample k_next
+        (the first sample computed with the new values)."""
+        from .recording.msgdefs import qos_profile_dict
+        from .session import (NODE_NAME, PARAMETER_EVENT_TYPE, PARAMETER_EVENTS_TOPIC,
+                              _event_value, parameter_event_cdr)
+
+        if getattr(self, "_pe", None) is None:
+            self._pe = self.bag.add_topic(PARAMETER_EVENTS_TOPIC, PARAMETER_EVENT_TYPE,
+                                          [qos_profile_dict(depth=1000)])
+        stamp = self.samples.stamps(k_next, 1)[0]
+        data = parameter_event_cdr(stamp, "/" + NODE_NAME,
+                                   changed={n: _event_value(n, v) for n, v in changes.items()})
+        self.bag.write(self._pe, data, stamp)
+
     def close(self) -> None:
         self.bag.close()
 
@@ -229,6 +245,10 @@ def build_parser() -> argparse.ArgumentParser:
                                       f"held constant [s] (default {DEFAULT_MAX_STEP:g})")
     ap.add_argument("--law", choices=("linear", "piecewise"), default=None,
                     help="mean-field force-velocity law (default linear, Appendix A)")
+    ap.add_argument("--change", action="append", default=[], metavar="T:name=value[,...]",
+                    help="change parameters at simulated time T [s] (repeatable), e.g. "
+                         "--change 5:v_u=1.2e-6 --change 10:N_c=8,v_u=6e-7; recorded as "
+                         "/parameter_events in .mcap output, listed in the events otherwise")
     ap.add_argument("--out", metavar="PATH",
                     help="output file: .npz, .csv (or .mcap with mc_ros.recording); "
                          "without it only a summary is printed")
@@ -260,6 +280,15 @@ def run(args) -> dict:
     else:
         options["law"] = args.law or str(extra.get("force_velocity", "linear"))
 
+    from .session import _parse_schedule_text, normalize_schedule
+
+    schedule = normalize_schedule(_parse_schedule_text(args.change), args.duration)
+    for _t, ch in schedule:
+        bad = [k for k in ch if k not in PARAM_SPECS]
+        if bad:
+            raise SimulateError(f"--change: {bad[0]!r} is not a model parameter; known: "
+                                f"{', '.join(PARAM_SPECS)}")
+        params.replace(**ch)  # validate values now, before anything runs
     writer = None
     out = Path(args.out) if args.out else None
     if out is not None:
@@ -280,22 +309,34 @@ def run(args) -> dict:
             raise SimulateError(f"--out {args.out!r}: cannot write: {exc.strerror}") from None
 
     n_total = int(math.floor(args.duration / sp + 1e-9))
+    # parameter changes at sample boundaries: (k after which to apply, {name: value})
+    stops = [(int(round(t / sp)), ch) for t, ch in schedule] + [(n_total, None)]
     chunk = max(1, int(round(1.0 / sp)))  # ~1 s of samples per call
     prog = Progress(args.duration, args.progress)
     acc = {"n_m": 0.0, "n_c": 0.0, "traction": 0.0, "y": 0.0, "x_c": 0.0}
     n_done = 0
     events: list[str] = []
+    current = params
     try:
-        while n_done < n_total:
-            n = min(chunk, n_total - n_done)
-            s = sim.advance_samples(n)
-            n_done += n
-            for key in acc:
-                acc[key] += float(np.sum(getattr(s, key)))
-            events += s.events
-            if writer is not None:
-                writer.write(s)
-            prog.update(sim.t)
+        for k_stop, changes in stops:
+            while n_done < min(k_stop, n_total):
+                n = min(chunk, k_stop - n_done)
+                s = sim.advance_samples(n)
+                n_done += n
+                for key in acc:
+                    acc[key] += float(np.sum(getattr(s, key)))
+                events += s.events
+                if writer is not None:
+                    writer.write(s)
+                prog.update(sim.t)
+            if changes is None:
+                break
+            current = current.replace(**changes)
+            events.append(f"t = {n_done * sp:g} s: " + ", ".join(
+                f"{k} = {v:g}" for k, v in changes.items()))
+            events += sim.set_params(current)
+            if writer is not None and hasattr(writer, "parameter_change"):
+                writer.parameter_change(n_done + 1, changes)
         rest = args.duration - sim.t
         if rest > 1e-9 * sp:
             sim.advance(rest)
