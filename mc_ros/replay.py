@@ -733,8 +733,9 @@ class Player:
             if self.progress_period > 0 or self.tty:
                 self._progress(t_end, self.published_in_loop, final=True)
             self._summary(t_play, t_end)
-            if not self.interrupted:
-                self._final_ack()
+            # what was published before Ctrl-C still reaches reliable subscribers (briefly)
+            self._final_ack(1.0 if self.interrupted else FINAL_ACK_TIMEOUT_S,
+                            quiet=self.interrupted)
         finally:
             for sig, handler in previous.items():
                 signal.signal(sig, signal.SIG_IGN)
@@ -761,20 +762,20 @@ class Player:
         say(f"{what}: published {self.published} messages in {wall:.3f} s"
             + (f" ({self.loop_index + 1} loops)" if self.args.loop else "") + lat + blocked)
 
-    def _final_ack(self) -> None:
+    def _final_ack(self, timeout: float = FINAL_ACK_TIMEOUT_S, quiet: bool = False) -> None:
         from rclpy.duration import Duration
 
-        deadline = time.monotonic() + FINAL_ACK_TIMEOUT_S
+        deadline = time.monotonic() + timeout
         pending = []
         for pub, tr in zip(self.pubs, self.plan.tracks):
             if tr.qos["reliability"] != "reliable":
                 continue
             left = max(0.0, deadline - time.monotonic())
-            if self.stop or not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+            if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
                 pending.append(tr.out_name)
-        if pending:
+        if pending and not quiet:
             say(f"warning: not every reliable subscriber acknowledged everything within "
-                f"{FINAL_ACK_TIMEOUT_S:g} s on {', '.join(pending)}")
+                f"{timeout:g} s on {', '.join(pending)}")
 
 
 # =============================================================================================
