@@ -60,11 +60,13 @@ def compute(p: Params, xname: str, xs: np.ndarray, yname: str, ys: np.ndarray) -
         J = model.jacobian_koff0(d)
         A, B, C = model._char_coeffs(J)
         code = model.phase_codes_koff0(A, B, C, J)
+        exists = np.ones(code.shape, dtype=bool)
         hopf = model.hopf_function_koff0(A, B, C)
         disc = model.discriminant_cubic(A, B, C)
         freq = np.sqrt(np.maximum(B, 0))
     else:
         fp = model.fixed_point(d)
+        exists = np.broadcast_to(fp.exists, X.ravel().shape)
         J = model.jacobian(d, fp)
         A, B, C, D = model._char_coeffs4(J)
         code = model.phase_codes(A, B, C, D, fp.exists, J)
@@ -79,6 +81,7 @@ def compute(p: Params, xname: str, xs: np.ndarray, yname: str, ys: np.ndarray) -
             "phase": code.reshape(shape).astype(np.int8), "phase_names": np.array(list(model.PHASES)),
             "hopf_function": hopf.reshape(shape), "discriminant": disc.reshape(shape),
             "linear_frequency_hz": freq_hz.reshape(shape),
+            "fixed_point_exists": exists.reshape(shape),
             "saddle_node_N_c": float(model.saddle_node_N_c(p.dimensionless())),
             "params_json": json.dumps(p.to_dict())}
 
@@ -156,9 +159,9 @@ def plot_phases(data: dict, path: Path, title: str) -> None:
         # spiral; the raw discriminant loses all digits where exp(f_s/f_d) is huge
         spiral = np.isin(data["phase"], (1, 2)).astype(float)
         ax.contour(x, y, spiral, levels=[0.5], colors="w", linewidths=0.8, linestyles="--")
-    if "N_c" in (data["x_name"], data["y_name"]) and data["saddle_node_N_c"] > 0:
-        sn = data["saddle_node_N_c"]
-        (ax.axvline if data["x_name"] == "N_c" else ax.axhline)(sn, color="k", ls=":", lw=1)
+        # saddle node: below it no fixed point exists (the paper's dashed line inside U)
+        ax.contour(x, y, data["fixed_point_exists"].astype(float), levels=[0.5], colors="k",
+                   linewidths=1, linestyles=":")
     ax.set_xlabel(xl)
     ax.set_ylabel(yl)
     ax.set_title(title, fontsize=9)
