@@ -57,6 +57,8 @@ class TrajectoryClass:
     t_end_s: float = 0.0
     sign_changes: int = 0
     trajectory: Trajectory | None = None
+    #: dimensionless end state: a start for a neighbouring point (continuation)
+    final_state: np.ndarray | None = None
 
     def to_json(self) -> dict:
         return {"class": self.cls, "frequency_hz": self.frequency_hz,
@@ -188,8 +190,10 @@ def _sign_changes(dev: np.ndarray, floor: float) -> int:
 
 def classify(p: Params, *, law: str = "linear", method: str = "LSODA", rtol: float = 1e-10,
              cycle_tol: float = 2e-4, max_periods: float = 3000.0,
-             keep_trajectory: bool = False) -> TrajectoryClass:
-    """Integrate from :func:`initial_state` in chunks and classify the trajectory.
+             keep_trajectory: bool = False,
+             state0: np.ndarray | None = None) -> TrajectoryClass:
+    """Integrate from :func:`initial_state` (or ``state0``, dimensionless) in chunks and
+    classify the trajectory.
 
     Chunks are 20 periods of the linear oscillation (or 200 tau); integration stops when the
     deviation from the fixed point falls below 1e-9 of its start (settled), when the cycle
@@ -208,7 +212,7 @@ def classify(p: Params, *, law: str = "linear", method: str = "LSODA", rtol: flo
         period_tau = 200.0
         chunk = 4000.0 * d.tau
         t_max = 15 * chunk
-    state = initial_state(p)
+    state = initial_state(p) if state0 is None else np.asarray(state0, dtype=float).copy()
     x0 = float(res.fixed_point["x_c"]) if res.fixed_point_exists else None
     pts = int(max(400, 40 * chunk / (period_tau * d.tau)))
     ts, xs, ys, nms, ncs, amps = [], [], [], [], [], []
@@ -259,6 +263,7 @@ def classify(p: Params, *, law: str = "linear", method: str = "LSODA", rtol: flo
                 per, a = limit_cycle_measure(t[t.size // 2:], x[x.size // 2:])
                 out = TrajectoryClass("limit_cycle", 1.0 / per if per else None, a, per)
     out.t_end_s = float(t[-1]) if t.size else 0.0
+    out.final_state = np.asarray(state, dtype=float).copy()
     if keep_trajectory:
         out.trajectory = Trajectory(t=t, x_c=x, y=np.concatenate(ys), n_m=np.concatenate(nms),
                                     n_c=np.concatenate(ncs), runaway=out.cls == "runaway",

@@ -124,12 +124,17 @@ def limit_cycle_map(p: Params, xname: str, xs, yname: str, ys, progress: bool = 
     bar = Progress(len(todo), "limit cycles", force=progress is True and sys.stderr.isatty())
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
+        prev: tuple | None = None  # continuation along each row: start on the last cycle
         for i, j in todo:
             vals = _si_axes(p, {xname: np.array(base["x"][j]), yname: np.array(base["y"][i])})
             q = p.replace(**{k: float(v) for k, v in vals.items()})
-            tc = dynamics.classify(q, rtol=rtol, cycle_tol=1e-3, max_periods=600)
+            start = prev[1] if prev is not None and prev[0] == (i, j - 1) else None
+            tc = dynamics.classify(q, rtol=rtol, cycle_tol=1e-3, max_periods=600, state0=start)
             if tc.cls == "limit_cycle" and tc.frequency_hz:
                 freq[i, j], amp[i, j] = tc.frequency_hz, tc.amplitude_x_c
+                prev = ((i, j), tc.final_state)
+            else:
+                prev = None
             bar.step()
     base.update(limit_cycle_frequency_hz=freq, limit_cycle_amplitude_x_c=amp)
     return base
