@@ -18,6 +18,7 @@ No ROS import here.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -120,9 +121,12 @@ def integrate(p: Params, t_end: float, state0: np.ndarray | None = None, *,
                       max(d.N_c, 1.0)])
     n = n_points or max(200, int(T * 2))
     t_eval = np.linspace(0.0, T, n)
-    jac = None  # scipy's finite-difference Jacobian is fine for 4 variables
+    if method == "LSODA":
+        tr = _integrate_odeint(f, s0, t_eval, rtol, 1e-3 * rtol * scale, x_big, d)
+        if tr is not None:
+            return tr
     sol = solve_ivp(f, (0.0, T), s0, method=method, t_eval=t_eval, rtol=rtol,
-                    atol=1e-3 * rtol * scale, events=run_away, jac=jac)
+                    atol=1e-3 * rtol * scale, events=run_away)
     if sol.status < 0 and fallback:  # stiff relaxation oscillations: retry, looser and implicit
         sol = solve_ivp(f, (0.0, T), s0, method="Radau", t_eval=t_eval, rtol=max(rtol, 1e-8),
                         atol=1e-3 * max(rtol, 1e-8) * scale, events=run_away)
@@ -136,6 +140,30 @@ def integrate(p: Params, t_end: float, state0: np.ndarray | None = None, *,
     final = s[:, -1] if s.shape[1] else s0
     return Trajectory(t=sol.t * d.tau, x_c=s[0] * d.l0, y=s[1] * d.l0, n_m=s[2].copy(),
                       n_c=s[3].copy(), runaway=runaway, final_state=final.copy())
+
+
+def _integrate_odeint(f, s0, t_eval, rtol, atol, x_big, d) -> Trajectory | None:
+    """LSODA through ``scipy.integrate.odeint`` (its stepping loop runs in Fortran, ~3x faster
+    than ``solve_ivp(method="LSODA")`` here). Runaway is found on the output grid and the
+    trajectory cut there. None if LSODA reports a failure (the caller falls back)."""
+    from scipy.integrate import odeint
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        y, info = odeint(f, s0, t_eval, rtol=rtol, atol=atol, tfirst=True, full_output=True,
+                         mxstep=200_000)
+    if info.get("message", "") != "Integration successful.":
+        return None  # rows after a failure are not trustworthy: let solve_ivp redo the chunk
+    over = np.nonzero(~np.isfinite(y[:, 0]) | (np.abs(y[:, 0]) > x_big))[0]
+    if over.size:
+        k = max(int(over[0]), 1)
+        y, t = y[:k], t_eval[:k]
+        runaway = True
+    else:
+        t, runaway = t_eval, False
+    y = y.T
+    return Trajectory(t=t * d.tau, x_c=y[0] * d.l0, y=y[1] * d.l0, n_m=y[2].copy(),
+                      n_c=y[3].copy(), runaway=runaway, final_state=y[:, -1].copy())
 
 
 def _fast_rhs(d, law: str):
@@ -255,7 +283,10 @@ def classify(p: Params, *, law: str = "linear", method: str = "LSODA", rtol: flo
             tail = x[x.size * 3 // 4:]
             settled = (np.max(np.abs(tail - x0)) < 1e-3 * dev0
                        or 0.5 * np.ptp(tail) < settle_tol * dev0)
-            decaying = len(amps) >= 3 and amps[-1] < amps[-2] < amps[-3]
+            # a shrinking amplitude counts as decay only towards a fixed point that can attract
+            # (a trajectory cannot settle on a hyperbolic unstable one)
+            decaying = (len(amps) >= 3 and amps[-1] < amps[-2] < amps[-3]
+                        and res.phase in ("S", "SS"))
             if settled or decaying:
                 out = TrajectoryClass("decaying_oscillation" if n_sc >= 3 else "steady",
                                       sign_changes=n_sc)
