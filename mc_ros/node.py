@@ -476,7 +476,7 @@ class SimNode(Node):
             publish(data)
         if bag is not None:
             self._bag_write(TRACTION_TOPIC, datas, stamps)
-        if self._clock_pub is not None and self._factor != 1.0:
+        if self._clock_pub is not None:  # once the factor was != 1, stamps are simulated time
             data = cdr.clock(stamps[-1])
             self._clock_pub.publish(data)
             if self._bag is not None:

@@ -111,6 +111,7 @@ class McapWriter:
                 f"imported ({exc}); use .npz or .csv") from None
         self._error = RecordingError
         bag = path.with_suffix("")
+        self.written = bag  # what the summary line names: the bag directory
         rate = 1.0 / info["sample_period"]
         topics = {name: resolve_topic("/", name) for name in SAMPLE_TOPICS}
         meta = mc_ros_metadata(info["params"], seed=info["seed"], model=info["model"],
@@ -250,7 +251,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "--change 5:v_u=1.2e-6 --change 10:N_c=8,v_u=6e-7; recorded as "
                          "/parameter_events in .mcap output, listed in the events otherwise")
     ap.add_argument("--out", metavar="PATH",
-                    help="output file: .npz, .csv (or .mcap with mc_ros.recording); "
+                    help="output file: .npz, .csv, or .mcap (a rosbag2-style bag directory PATH "
+                         "without .mcap, as sim_node records); "
                          "without it only a summary is printed")
     ap.add_argument("--progress", choices=("auto", "always", "never"), default="auto",
                     help="progress bar on stderr (auto: when stderr is a terminal and the run "
@@ -347,7 +349,8 @@ def run(args) -> dict:
             writer.close()
     means = {k: v / n_done for k, v in acc.items()} if n_done else {}
     return {"model": model, "samples": n_done, "t_end": sim.t, "regime": sim.regime,
-            "means": means, "events": events, "out": str(out) if out else None}
+            "means": means, "events": events,
+            "out": str(getattr(writer, "written", out)) if out else None}
 
 
 def main(argv=None) -> int:

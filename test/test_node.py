@@ -20,7 +20,7 @@ from sim_node_harness import NodeProcess, Probe, diag_values
 
 pytest.importorskip("mc_ros.simulator")
 
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import WrenchStamped  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
@@ -216,6 +216,9 @@ def test_live_parameters_refusals_services(probe, start_node, tmp_path):
     assert np.all(np.diff(clocks) > 0)
     (r,) = probe.set_parameters("/sim_node", [("real_time_factor", 1.0)])
     assert r.successful
+    # stamps now run ahead of ROS time, so /clock goes on (use_sim_time stays consistent)
+    n_clock = probe.count("/clock")
+    probe.spin_until(lambda: probe.count("/clock") >= n_clock + 30, 15, "/clock after factor 1")
 
     # --- predicted phase follows the live parameters (linear analysis of N_c = 12, v_u = 2e-6)
     from mc_ros.model import analyse
@@ -336,6 +339,27 @@ def test_meanfield_preset_namespace_recording_errors(probe, start_node, tmp_path
 
     with AnyReader([bag_dir]) as reader:
         assert {c.topic for c in reader.connections} >= {"/fa1/x_c", "/fa1/traction"}
+
+
+def test_cannot_keep_up_is_said_on_diagnostics_and_log(probe, start_node):
+    # 200 Hz at 1000 x real time is 200 000 samples per wall second: no machine keeps up
+    node = start_node("-p", "real_time_factor:=1000.0")
+    probe.subscribe("/diagnostics", DiagnosticArray, depth=10)
+
+    def warned():
+        return [m.status[0] for _, m in probe.received.get("/diagnostics", [])
+                if m.status and m.status[0].hardware_id == "/sim_node"
+                and "cannot keep up" in m.status[0].message]
+
+    probe.spin_until(lambda: warned(), 40, "a 'cannot keep up' status on /diagnostics")
+    status = warned()[-1]
+    assert status.level == DiagnosticStatus.WARN, status
+    d = {kv.key: kv.value for kv in status.values}
+    assert d["real_time_factor"] == "1000"
+    assert 0 < float(d["achieved_real_time_factor"]) < 0.9 * 1000, d
+    assert int(d["overruns"]) > 0, d
+    node.wait_for_line(r"WARN.*cannot keep up: achieved real_time_factor", timeout=10)
+    assert node.stop() == 0
 
 
 def test_sigkill_leaves_recoverable_bag(start_node, ros_env, tmp_path):

@@ -73,6 +73,7 @@ def test_mcap_output_is_a_readable_bag(tmp_path):
 
     rc, out, err = _main("--duration", "0.5", "--out", str(tmp_path / "run.mcap"))
     assert rc == 0, err
+    assert out.strip().endswith(f"-> {tmp_path / 'run'}")  # names the bag directory written
     bag = read_bag(tmp_path / "run")
     z = bag.topics["/traction"]
     assert len(z.log_time_ns) == 100
