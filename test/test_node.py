@@ -159,6 +159,11 @@ def test_streams_rate_stamps_and_recording(probe, start_node, tmp_path):
             assert off >= 0
     assert bag.mc_ros["model"] == "stochastic" and bag.mc_ros["publish_rate"] == 200.0
     assert bag.mc_ros["parameters"]["N_c"] == N_c
+    from mc_ros import __version__
+    from mc_ros.params import PARAM_SPECS
+
+    assert set(bag.mc_ros["parameters"]) == set(PARAM_SPECS)  # the full parameter set
+    assert bag.mc_ros["seed"] == 0 and bag.mc_ros["package_version"] == __version__
     assert bag.mc_ros["topics"]["traction"] == "/traction"
 
     from rosbags.highlevel import AnyReader
@@ -242,6 +247,7 @@ def test_live_parameters_refusals_services(probe, start_node, tmp_path):
     sim_t_before = float(diags(probe)[-1]["simulated_time_s"])
     resp = probe.call(Trigger, "/sim_node/reset", Trigger.Request())
     assert resp.success and "seed 123" in resp.message
+    k_reset = int(resp.message.split("sample k = ")[1].split()[0])
     n_diag = len(diags(probe))
     probe.spin_until(lambda: len(diags(probe)) > n_diag, 5, "diagnostics after reset")
     assert float(diags(probe)[-1]["simulated_time_s"]) < min(sim_t_before, 1.5)
@@ -278,6 +284,16 @@ def test_live_parameters_refusals_services(probe, start_node, tmp_path):
     for name in FLOAT_TOPICS + ("traction",):  # N_c = 1 and the rest: never NaN/inf
         assert np.all(np.isfinite(bag[name].values)), name
     assert "/clock" in bag.topics and len(bag["/clock"]) >= 30
+    # from the reset on, the node streams exactly the kernel's realisation for seed 123 with the
+    # live parameters (pause and tick batching change nothing)
+    from mc_ros.simulator import StochasticSimulator
+
+    after = bag["traction"].log_time_ns >= bag.mc_ros["stamp_origin_ns"] + k_reset * PERIOD_NS
+    assert after.sum() >= 100
+    offline = StochasticSimulator(Params.from_mapping(live), seed=123, sample_period=0.005)
+    ref = offline.advance_samples(int(after.sum()))
+    np.testing.assert_array_equal(bag["traction"].values[after], ref.traction)
+    np.testing.assert_array_equal(bag["n_c"].values[after], ref.n_c)
     clock = bag["/clock"]
     np.testing.assert_array_equal(clock.values, clock.log_time_ns)  # the simulated time
     assert set(clock.values.tolist()) <= set(bag["traction"].log_time_ns.tolist())
