@@ -169,13 +169,21 @@ def test_streams_rate_stamps_and_recording(probe, start_node, tmp_path):
     from rosbags.highlevel import AnyReader
 
     count = 0
+    independent: dict[str, list] = {}
     with AnyReader([bag_dir]) as reader:
         for conn, t, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
             if conn.topic == "/traction":
                 assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == t
+                independent.setdefault("traction", []).append(msg.wrench.force.x)
+            elif conn.topic.lstrip("/") in FLOAT_TOPICS:
+                independent.setdefault(conn.topic.lstrip("/"), []).append(msg.data)
             count += 1
     assert count == bag.message_count
+    # rosbags decodes the same samples as our reader, hence the same as were published
+    np.testing.assert_array_equal(np.array(independent["traction"])[idx], fx)
+    for name in FLOAT_TOPICS:
+        np.testing.assert_array_equal(independent[name], bag[name].values)
 
 
 def test_live_parameters_refusals_services(probe, start_node, tmp_path):
