@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 
@@ -148,12 +149,17 @@ def main(argv: list[str] | None = None) -> int:
         doc = result.to_json()
         if not args.json:
             print(f"report: {md}")
-    if args.json:
-        print(json.dumps(doc, indent=1, allow_nan=False))
-    else:
-        print(format_table(doc))
-        for w in doc["warnings"]:
-            print(f"warning: {w}")
+    try:
+        if args.json:
+            print(json.dumps(doc, indent=1, allow_nan=False))
+        else:
+            print(format_table(doc))
+            for w in doc["warnings"]:
+                print(f"warning: {w}")
+        sys.stdout.flush()
+    except BrokenPipeError:  # `mc_analyze ... | head`: no traceback
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     return 0
 
 

@@ -295,6 +295,17 @@ def _recorded_hashes(meta: dict | None) -> dict[str, str]:
     return out
 
 
+def _bag_path(path: str | Path) -> tuple[Path, str | None]:
+    """``x.mcap`` that does not exist but names a bag directory ``x`` (what ``mc_simulate
+    --out x.mcap`` writes): that directory, with a note."""
+    p = Path(path)
+    if p.suffix == ".mcap" and not p.exists():
+        d = p.with_suffix("")
+        if d.is_dir() and ((d / "metadata.yaml").is_file() or any(d.glob("*.mcap"))):
+            return d, f"{p} does not exist; playing the bag directory {d}"
+    return p, None
+
+
 def build_plan(path: str | Path, *, topics: Sequence[str] | None = None,
                remaps: dict[str, str] | None = None, start_offset: float = 0.0,
                qos_overrides: dict[str, dict[str, Any]] | None = None,
@@ -302,10 +313,11 @@ def build_plan(path: str | Path, *, topics: Sequence[str] | None = None,
     """Read the bag and work out what to publish (raises :class:`ReplayError` / BagError)."""
     from mc_ros.recording import read_bag
 
+    path, note = _bag_path(path)
     bag = read_bag(path, keep_raw=True)
     remaps = dict(remaps or {})
     overrides = dict(qos_overrides or {})
-    warnings = list(bag.warnings)
+    warnings = ([note] if note else []) + list(bag.warnings)
     skipped: list[str] = []
     names = list(bag.topics)
     if topics:

@@ -375,3 +375,50 @@ def test_no_rclpy_in_offline_modules():
             "assert 'rclpy' not in sys.modules, 'rclpy imported'")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=REPO, timeout=60,
                    env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
+
+
+# -- review additions ----------------------------------------------------------------------------
+
+def test_mc_simulate_out_name_with_mcap_suffix(bags, tmp_path, capsys):
+    """`mc_simulate --out x.mcap` writes the bag directory x: `mc_analyze x.mcap` reads it."""
+    shutil.copytree(bags["s"], tmp_path / "x")
+    doc = cli_json(capsys, tmp_path / "x.mcap", "--no-limit-cycle")
+    assert doc["segments"][0]["observed"]["class"] == "steady"
+    assert any("reading the bag directory" in w for w in doc["warnings"])
+    assert cli.main([str(tmp_path / "y.mcap")]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+def test_namespaced_sim_nodes_cut_only_at_their_own_events(tmp_path, capsys):
+    """A recording of /fa1/sim_node and /fa2/sim_node (no mc_ros record): the x_c analysed
+    (--topic x_c=/fa1/x_c) is cut at /fa1/sim_node's change only."""
+    from mc_ros.recording import BagWriter, cdr
+
+    with BagWriter(tmp_path / "two") as w:
+        for ns in ("/fa1", "/fa2"):
+            w.add_topic(f"{ns}/x_c", cdr.FLOAT64)
+        w.add_topic("/parameter_events", "rcl_interfaces/msg/ParameterEvent")
+        for k in range(1, 2001):
+            x = -2e-8 + 5e-9 * np.sin(2 * np.pi * 3 * k * 0.005)
+            for ns in ("/fa1", "/fa2"):
+                w.write(f"{ns}/x_c", cdr.float64(x), k * 5_000_000)
+            if k == 600:
+                w.write("/parameter_events", parameter_event_cdr(
+                    k * 5_000_000, "/fa2/sim_node", changed={"v_u": 2e-6}), k * 5_000_000)
+            if k == 1000:
+                w.write("/parameter_events", parameter_event_cdr(
+                    k * 5_000_000, "/fa1/sim_node", changed={"v_u": 1e-6}), k * 5_000_000)
+    for ns, cut in (("/fa1", 5.0), ("/fa2", 3.0)):
+        doc = cli_json(capsys, tmp_path / "two", "--topic", f"x_c={ns}/x_c", "--no-predict")
+        assert [s["start"] for s in doc["segments"]] == [0.0, pytest.approx(cut, abs=0.01)], ns
+
+
+def test_json_into_a_closed_pipe_no_traceback(bags):
+    """`mc_analyze BAG --json | head -1`: the reader goes away; no traceback."""
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    p = subprocess.Popen([sys.executable, "-m", "mc_ros.analyze", str(bags["hopf"]), "--json",
+                          "--no-limit-cycle"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         env=env, cwd=REPO)
+    p.stdout.close()
+    _, err = p.communicate(timeout=120)
+    assert b"Traceback" not in err and b"BrokenPipe" not in err, err.decode()

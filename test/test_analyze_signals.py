@@ -176,3 +176,16 @@ def test_json_schema_exact_keys():
     # 1.23475 um/s lies below this N_c's Hopf v_u (1.4528 um/s): negative distance
     assert pred["hopf_distance_v_u"] == pytest.approx(1.23475e-6 - 1.452819e-6, rel=1e-4)
     assert isinstance(seg["agrees"], bool)
+
+
+def test_wild_stamp_does_not_allocate_a_huge_grid():
+    """Memory is bounded by the data: one sample stamped ~30000 years later (a corrupt log
+    time) would make a uniform grid of 2e14 points; the longest gap-free stretch is analysed."""
+    t = np.append(grid(10.0), 1e12)
+    x = np.append(3.0 + np.sin(2 * np.pi * 4 * grid(10.0)), 3.0)
+    st = signal_stats(t, x)
+    assert st.frequency_hz == pytest.approx(4.0, rel=0.01)
+    assert st.amplitude == pytest.approx(1.0, rel=0.01)
+    # a pause of 3 s in 10 s is still resampled (the grid stays within 4 x the samples)
+    keep = (t < 4) | (t > 7)
+    assert signal_stats(t[keep][:-1], x[keep][:-1]).frequency_hz == pytest.approx(4.0, rel=0.01)

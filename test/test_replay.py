@@ -287,6 +287,14 @@ def test_plan_topics_offset_remap(fixture_bag):
         build_plan(FIXTURE, remaps=parse_remaps(["/x_c:=/t", "/traction:=/t"]))
 
 
+def test_mc_simulate_out_name_with_mcap_suffix(tmp_path):
+    # `mc_simulate --out x.mcap` writes the bag directory x: `mc_replay x.mcap` plays it
+    shutil.copytree(FIXTURE, tmp_path / "x")
+    plan = build_plan(tmp_path / "x.mcap")
+    assert len(plan) == read_bag(FIXTURE).message_count
+    assert any("playing the bag directory" in w for w in plan.warnings)
+
+
 def test_qos_from_recorded_profiles():
     rec = parse_offered_qos(read_bag(FIXTURE)["/traction"].offered_qos_profiles)
     assert rec[0]["depth"] == 200
@@ -522,7 +530,8 @@ def test_clock_follows_recorded_time_after_delay(fixture_bag, procs, tmp_path):
                                                   spec(b, "/traction")])
     rate = 2.0
     player = run_player(procs, FIXTURE, "--rate", rate, "--clock", 100, "--delay", 1.0,
-                        "--topics", "/traction", "--wait-for-subscribers", 1)
+                        "--topics", "/traction", "--wait-for-subscribers", 1,
+                        "--progress-period", 0.5)
     got = finish_subscriber(sub, out)
     start = start_ns(player)
     check_delivery(b, got, ["/traction"], start, rate)
@@ -539,6 +548,12 @@ def test_clock_follows_recorded_time_after_delay(fixture_bag, procs, tmp_path):
     expect = t0 + (recv[during] - start) * rate
     assert np.percentile(np.abs(clk[during] - expect), 99) < 20e6 * rate
     assert clk[-1] == t1
+    # the progress line: elapsed / total recorded seconds
+    total = (t1 - t0) / 1e9
+    prog = re.findall(r"\[playing\]\s+([\d.]+) / ([\d.]+) s", player.text())
+    assert prog and all(float(b) == pytest.approx(total, abs=1e-3) for _, b in prog)
+    assert all(0 <= float(a) <= total for a, _ in prog)
+    assert re.search(rf"\[done\]\s+{total:.3f} / {total:.3f} s \(100.0 %\)", player.text())
 
 
 def test_bag_written_by_rosbags_replays_the_same_way(procs, tmp_path):

@@ -23,6 +23,7 @@ import numpy as np
 from ..params import PARAM_SPECS, ParameterError, Params
 
 __all__ = ["Recording", "Signal", "Change", "load_recording", "recording_from_arrays",
+           "resolve_bag_path",
            "ROLES", "REQUIRED_ROLES", "ROLE_TYPES", "RecordingInputError"]
 
 #: Signal roles analysed, in output order (substrate_displacement = traction / k_s is loaded
@@ -176,6 +177,17 @@ def _resolve_role(bag, role: str, remap: Mapping[str, str], meta_topics: Mapping
         return None, None
 
 
+def resolve_bag_path(path: str | Path) -> tuple[Path, str | None]:
+    """(path to read, note): ``x.mcap`` that does not exist but names a bag directory ``x``
+    (what ``mc_simulate --out x.mcap`` writes) reads that directory."""
+    p = Path(path)
+    if p.suffix == ".mcap" and not p.exists():
+        d = p.with_suffix("")
+        if d.is_dir() and ((d / "metadata.yaml").is_file() or any(d.glob("*.mcap"))):
+            return d, f"{p} does not exist; reading the bag directory {d}"
+    return p, None
+
+
 def load_recording(path: str | Path, *, topics: Mapping[str, str] | None = None,
                    params: Params | None = None, overrides: Mapping[str, float] | None = None,
                    node: str | None = None) -> Recording:
@@ -184,7 +196,9 @@ def load_recording(path: str | Path, *, topics: Mapping[str, str] | None = None,
     ``topics``: role -> topic overrides. ``params``/``overrides``: start parameters replacing
     (``params``) or amending (``overrides``) the recorded ones. ``node``: take parameter
     changes from this node only (default: the ``node`` of the ``mc_ros`` record, else nodes
-    named ``.../sim_node``, else the only node that changed model parameters).
+    named ``.../sim_node`` -- several: the one in the namespace of x_c's topic -- else the
+    only node that changed model parameters). ``PATH.mcap`` that does not exist but names a
+    bag directory ``PATH`` (``mc_simulate --out PATH.mcap``) reads that directory.
     Raises :class:`mc_ros.recording.BagError` (unreadable input) or
     :class:`RecordingInputError` (no x_c).
     """
@@ -195,9 +209,10 @@ def load_recording(path: str | Path, *, topics: Mapping[str, str] | None = None,
         if role not in ALL_ROLES:
             raise RecordingInputError(f"--topic {role}=...: unknown signal; known: "
                                       f"{', '.join(ALL_ROLES)}")
+    path, note = resolve_bag_path(path)
     bag = read_bag(path)
     meta = bag.mc_ros or {}
-    warnings = list(bag.warnings)
+    warnings = ([note] if note else []) + list(bag.warnings)
     start, source, w = _start_params(bag.parameters, params, overrides)
     warnings += w
     # time origin: the stamp of the sample before the first recorded one (sim_node records
@@ -262,7 +277,7 @@ def load_recording(path: str | Path, *, topics: Mapping[str, str] | None = None,
                         f"{max(ends) if ends else 0.0:.3f} s (every signal up to "
                         f"{min(ends) if ends else 0.0:.3f} s){lost}")
     # -- parameter changes ---------------------------------------------------------------------
-    changes, ignored = _changes(bag, origin, node or meta.get("node"))
+    changes, ignored = _changes(bag, origin, node or meta.get("node"), used.get("x_c"))
     return Recording(
         signals=signals, start_parameters=start, parameter_source=source, changes=changes,
         path=str(bag.path), origin_ns=origin, model=meta.get("model") if isinstance(
@@ -274,7 +289,8 @@ def load_recording(path: str | Path, *, topics: Mapping[str, str] | None = None,
         messages=int(bag.message_count), warnings=warnings)
 
 
-def _changes(bag, origin: int, node: str | None) -> tuple[list[Change], list[str]]:
+def _changes(bag, origin: int, node: str | None,
+             x_topic: str | None = None) -> tuple[list[Change], list[str]]:
     ignored: list[str] = []
     model_events = [c for c in bag.parameter_changes if c.name in PARAM_SPECS]
     other = sorted({c.name for c in bag.parameter_changes if c.name not in PARAM_SPECS})
@@ -285,6 +301,16 @@ def _changes(bag, origin: int, node: str | None) -> tuple[list[Change], list[str
         chosen = {node, "/" + node.lstrip("/")}
     else:
         sim = [n for n in nodes if n.rstrip("/").endswith("sim_node")]
+        if len(sim) > 1 and x_topic:
+            # several namespaced sim_nodes in one recording: the one publishing the x_c used
+            ns = x_topic.rsplit("/", 1)[0]
+            same = [n for n in sim if n.rstrip("/").rsplit("/", 1)[0] == ns]
+            if same:
+                sim = same
+            else:
+                ignored.append(f"model-parameter events from several sim_nodes "
+                               f"({', '.join(sim)}), none in the namespace of {x_topic}: "
+                               "all cut; choose one with --node")
         chosen = set(sim) if sim else (set(nodes) if len(nodes) == 1 else set())
         if not sim and len(nodes) > 1:
             ignored.append(f"model-parameter events from several nodes ({', '.join(nodes)}) "

@@ -53,6 +53,9 @@ _NPERSEG_MIN, _NPERSEG_MAX = 256, 16384
 COHERENCE_PERIODS = 5
 #: longest autocorrelation lag computed for decay_time_s [samples]
 MAX_ACF_LAG = 1 << 15
+#: the uniform grid of unevenly stamped samples holds at most this many points per sample
+#: (plus 1024); beyond, only the longest stretch without a gap > 10 periods is analysed
+MAX_GRID_FACTOR = 4
 
 
 @dataclass
@@ -92,7 +95,9 @@ def _num(v):
 
 def uniform(t: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, bool]:
     """(t, v, dt, resampled): the samples on a uniform grid (linear interpolation if the
-    stamps are not evenly spaced within 1 %, e.g. gaps from a paused node)."""
+    stamps are not evenly spaced within 1 %, e.g. gaps from a paused node). The grid is
+    bounded by the data: if it would exceed ``MAX_GRID_FACTOR`` x the samples (+1024), only the
+    longest stretch without a gap > 10 median periods is kept."""
     t = np.asarray(t, dtype=float)
     v = np.asarray(v, dtype=float)
     if t.size < 2:
@@ -112,6 +117,17 @@ def uniform(t: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, float
     if np.all(np.abs(d - dt) <= 0.01 * dt):
         return t, v, dt, False
     n = int(math.floor((t[-1] - t[0]) / dt)) + 1
+    if n > MAX_GRID_FACTOR * t.size + 1024:
+        # gaps would dominate the grid (a wild stamp, a long pause): memory stays bounded by
+        # the data -- keep the longest stretch without a gap of more than 10 sample periods
+        cut = np.flatnonzero(d > 10 * dt) + 1
+        starts = np.concatenate([[0], cut])
+        ends = np.concatenate([cut, [t.size]])
+        j = int(np.argmax(ends - starts))
+        t, v = t[starts[j]:ends[j]], v[starts[j]:ends[j]]
+        if t.size < 2:
+            return t, v, math.nan, False
+        n = int(math.floor((t[-1] - t[0]) / dt)) + 1  # <= 10 (t.size - 1) + 1
     tu = t[0] + dt * np.arange(n)
     return tu, np.interp(tu, t, v), dt, True
 
