@@ -476,6 +476,25 @@ def _safe_rhs(d, law: str):
     return fun
 
 
+def _lsoda_odeint(fun, s0, t_eval, rtol, atol):
+    """LSODA through ``scipy.integrate.odeint``: the state at each ``t_eval`` (> 0, ascending),
+    or None if LSODA reports a failure or a non-finite value (the caller falls back to Radau).
+
+    Not ``solve_ivp(method="LSODA")``: in scipy 1.17 each of its calls leaks ~1 kB (work arrays
+    kept alive), which a node calling it 25 times a second turns into ~90 MB an hour.
+    """
+    from scipy.integrate import odeint
+
+    ts = np.concatenate(([0.0], t_eval))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        Y, info = odeint(fun, s0, ts, rtol=rtol, atol=atol, tfirst=True, full_output=True,
+                         mxstep=200_000)
+    if info.get("message", "") != "Integration successful." or not np.all(np.isfinite(Y)):
+        return None
+    return Y[1:]
+
+
 class MeanFieldSimulator:
     """The mean-field ODE with the simulator interface (see the module docstring)."""
 
@@ -599,17 +618,18 @@ class MeanFieldSimulator:
             else:
                 t_eval = np.append(t_eval, tau_end)
             t_eval = np.minimum(t_eval, tau_end)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # LSODA's stiffness notes; failures are checked
-                sol = solve_ivp(_safe_rhs(d, self.law), (0.0, tau_end), s0, method="LSODA",
-                                t_eval=t_eval, rtol=self.rtol, atol=self.atol)
-                if sol.status < 0 or sol.y.shape[1] != t_eval.size:
-                    sol = solve_ivp(_safe_rhs(d, self.law), (0.0, tau_end), s0, method="Radau",
+            fun = _safe_rhs(d, self.law)
+            Y = _lsoda_odeint(fun, s0, t_eval, self.rtol, self.atol)
+            if Y is None:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")  # stiffness notes; failures are checked
+                    sol = solve_ivp(fun, (0.0, tau_end), s0, method="Radau",
                                     t_eval=t_eval, rtol=self.rtol, atol=self.atol)
-            Y = sol.y.T * scale
-            if Y.shape[0] != t_eval.size or not np.all(np.isfinite(Y)):
-                raise RuntimeError(f"mean-field integration failed at t = {c.t:g} s: "
-                                   f"{sol.message}")
+                Y = sol.y.T
+                if Y.shape[0] != t_eval.size or not np.all(np.isfinite(Y)):
+                    raise RuntimeError(f"mean-field integration failed at t = {c.t:g} s: "
+                                       f"{sol.message}")
+            Y = Y * scale
             out = Y[:n_rec]
             self._s = Y[-1].copy()
         c.k, c.frac = k_new, frac_new

@@ -46,6 +46,26 @@ def test_grid_and_streaming(model_name):
     assert sim.t == pytest.approx(1.015 + 1.0, abs=1e-9)
 
 
+def test_streaming_memory_does_not_grow(model_name):
+    import tracemalloc
+
+    sim = make_simulator(model_name, P10, seed=1, sample_period=0.005)
+    for _ in range(20):  # warm-up (numba dispatch, scipy caches)
+        sim.advance(0.05)
+    tracemalloc.start()
+    try:
+        for _ in range(100):  # caches that fill once (numba typing, ...) fill here
+            sim.advance(0.01)
+        base = tracemalloc.get_traced_memory()[0]
+        for _ in range(200):  # 2 s more of simulated time, samples discarded
+            sim.advance(0.01)
+        grown = tracemalloc.get_traced_memory()[0] - base
+    finally:
+        tracemalloc.stop()
+    # a leak of ~1 kB per call (scipy's solve_ivp LSODA) would be ~200 kB
+    assert grown < 50_000, grown
+
+
 def test_stochastic_splitting_at_grid_points_is_bit_identical():
     a = StochasticSimulator(P10, seed=3)
     whole = a.advance(1.0)
