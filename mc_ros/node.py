@@ -115,6 +115,36 @@ def _type_name(t: int) -> str:
             ParameterType.PARAMETER_STRING: "STRING"}.get(t, str(t))
 
 
+
+def _parameter_event_bytes(msg) -> bytes:
+    """Clean CDR of a ParameterEvent for the recording.
+
+    ``serialize_message`` returns 8 bytes past the end of this message type and leaves the
+    alignment padding uninitialised; strict CDR readers (rosbags) refuse such bytes. The node's
+    parameters are bool, integer, double or string, which :func:`mc_ros.session.parameter_event_cdr`
+    encodes exactly; anything else falls back to rclpy's bytes.
+    """
+    from mc_ros.session import parameter_event_cdr
+
+    kinds = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "string_value"}
+
+    def values(params):
+        out = {}
+        for p in params:
+            field = kinds.get(p.value.type)
+            if field is None:
+                raise KeyError(p.value.type)
+            out[p.name] = getattr(p.value, field)
+        return out
+
+    try:
+        return parameter_event_cdr(msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec, msg.node,
+                                   changed=values(msg.changed_parameters),
+                                   new=values(msg.new_parameters),
+                                   deleted=[p.name for p in msg.deleted_parameters])
+    except (KeyError, ParameterError):
+        return bytes(serialize_message(msg))
+
 class SimNode(Node):
     """The real-time simulation node (see module docstring and docs/node.md)."""
 
@@ -359,7 +389,7 @@ class SimNode(Node):
         try:
             self._bag.write(self._bag_topic("/parameter_events", "rcl_interfaces/msg/ParameterEvent",
                                             qos_profile_parameter_events),
-                            bytes(serialize_message(msg)), self._stamp(self._k + 1))
+                            _parameter_event_bytes(msg), self._stamp(self._k + 1))
         except RecordingError as exc:
             self._deferred["recording_failed"] = str(exc)
 
