@@ -309,18 +309,39 @@ def test_truncated_recording(bags, tmp_path, capsys):
     assert doc["segments"][0]["observed"]["class"] == "sustained_oscillation"
 
 
-def test_corrupt_chunk_in_the_middle(bags, tmp_path, capsys):
-    """A damaged chunk: the reader keeps what precedes it and says so."""
-    src = next(Path(bags["lc"]).glob("*.mcap"))
+def _chunk_records(data: bytes) -> list[tuple[int, int]]:
+    """(offset, length) of every MCAP Chunk record (opcode 0x06), by walking the records."""
+    import struct
+
+    off, out = 8, []
+    while off + 9 <= len(data):
+        op, length = data[off], struct.unpack_from("<Q", data, off + 1)[0]
+        if op == 0x06:
+            out.append((off, length))
+        if op == 0x0F:  # footer
+            break
+        off += 9 + length
+    return out
+
+
+def test_corrupt_chunk_in_the_middle(tmp_path, capsys):
+    """A damaged chunk: the reader keeps the rest and says so (independent of how many chunks
+    a fast writer produced: the live fixture has one chunk per second of wall time)."""
+    src = next((REPO / "test" / "data" / "sim_node_session").glob("*.mcap"))
     data = bytearray(src.read_bytes())
-    mid = len(data) // 2
-    data[mid:mid + 64] = b"\xff" * 64
+    chunks = _chunk_records(bytes(data))
+    assert len(chunks) >= 3
+    off, length = chunks[len(chunks) // 2]
+    start = off + 9 + length // 2  # inside the compressed records of that chunk
+    data[start:start + 64] = b"\xff" * 64
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(data))
+    assert cli.main([str(src), "--json", "--no-limit-cycle", "--no-predict"]) == 0
+    total = json.loads(capsys.readouterr().out)["recording"]["messages"]
     assert cli.main([str(bad), "--json", "--no-limit-cycle"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["recording"]["truncated"] is True
-    assert 0 < doc["recording"]["messages"] < 6 * 3200
+    assert 0 < doc["recording"]["messages"] < total
     assert "bad chunk" in doc["recording"]["recovery"]
 
 
