@@ -142,18 +142,30 @@ def integrate(p: Params, t_end: float, state0: np.ndarray | None = None, *,
                       n_c=s[3].copy(), runaway=runaway, final_state=final.copy())
 
 
-def _integrate_odeint(f, s0, t_eval, rtol, atol, x_big, d) -> Trajectory | None:
-    """LSODA through ``scipy.integrate.odeint`` (its stepping loop runs in Fortran, ~3x faster
-    than ``solve_ivp(method="LSODA")`` here). Runaway is found on the output grid and the
-    trajectory cut there. None if LSODA reports a failure (the caller falls back)."""
+def lsoda(f, s0, t_eval, rtol, atol) -> np.ndarray | None:
+    """LSODA through ``scipy.integrate.odeint``: the states at ``t_eval`` (ascending, starting
+    at the time of ``s0``), one row each, or None if LSODA reports a failure.
+
+    Not ``solve_ivp(method="LSODA")``: odeint's stepping loop runs in Fortran (~3x faster on
+    these 4 variables), and in scipy 1.17 each ``solve_ivp`` LSODA call leaks ~1 kB of work
+    arrays, which a node calling it 25 times a second turns into ~90 MB an hour.
+    """
     from scipy.integrate import odeint
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         y, info = odeint(f, s0, t_eval, rtol=rtol, atol=atol, tfirst=True, full_output=True,
                          mxstep=200_000)
-    if info.get("message", "") != "Integration successful.":
-        return None  # rows after a failure are not trustworthy: let solve_ivp redo the chunk
+    # rows after a failure are not trustworthy: the caller redoes the chunk
+    return y if info.get("message", "") == "Integration successful." else None
+
+
+def _integrate_odeint(f, s0, t_eval, rtol, atol, x_big, d) -> Trajectory | None:
+    """:func:`lsoda` with runaway found on the output grid and the trajectory cut there.
+    None if LSODA reports a failure (the caller falls back to ``solve_ivp``)."""
+    y = lsoda(f, s0, t_eval, rtol, atol)
+    if y is None:
+        return None
     over = np.nonzero(~np.isfinite(y[:, 0]) | (np.abs(y[:, 0]) > x_big))[0]
     if over.size:
         k = max(int(over[0]), 1)
