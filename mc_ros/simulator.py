@@ -58,6 +58,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import kernel as _k
+from .dynamics import lsoda
 from .model import fixed_point, motor_velocity, rhs
 from .params import ParameterError, Params
 
@@ -225,7 +226,33 @@ class _RegimeDetector:
 # Stochastic simulator
 # ---------------------------------------------------------------------------------------------
 
-class StochasticSimulator:
+def _check_samples(n) -> None:
+    """``advance_samples`` takes a non-negative integer."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+        raise ParameterError(f"n = {n!r} must be a non-negative integer")
+
+
+class _SimulatorBase:
+    """What both simulators share: the parameters, the sample grid clock and the regime."""
+
+    @property
+    def params(self) -> Params:
+        return self._params
+
+    @property
+    def sample_period(self) -> float:
+        return self._sample_period
+
+    @property
+    def t(self) -> float:
+        return self._clock.t
+
+    @property
+    def regime(self) -> str:
+        return self._regime.regime
+
+
+class StochasticSimulator(_SimulatorBase):
     """The per-molecule stochastic model (see the module docstring for the interface)."""
 
     model = "stochastic"
@@ -247,22 +274,6 @@ class StochasticSimulator:
         self.reset()
 
     # -- properties -------------------------------------------------------------------------
-    @property
-    def params(self) -> Params:
-        return self._params
-
-    @property
-    def sample_period(self) -> float:
-        return self._sample_period
-
-    @property
-    def t(self) -> float:
-        return self._clock.t
-
-    @property
-    def regime(self) -> str:
-        return self._regime.regime
-
     @property
     def counters(self) -> dict:
         """Cumulative event counts since reset (motor_attach, ..., stops) and clip count."""
@@ -356,8 +367,7 @@ class StochasticSimulator:
 
     def advance_samples(self, n: int) -> Samples:
         """Simulate up to exactly ``n`` more grid samples."""
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-            raise ParameterError(f"n = {n!r} must be a non-negative integer")
+        _check_samples(n)
         c = self._clock
         segs = ([c.sp - c.frac] + [c.sp] * (int(n) - 1)) if n > 0 else []
         return self._run(segs, [True] * len(segs), c.k + int(n), 0.0 if n > 0 else c.frac)
@@ -477,25 +487,16 @@ def _safe_rhs(d, law: str):
 
 
 def _lsoda_odeint(fun, s0, t_eval, rtol, atol):
-    """LSODA through ``scipy.integrate.odeint``: the state at each ``t_eval`` (> 0, ascending),
-    or None if LSODA reports a failure or a non-finite value (the caller falls back to Radau).
-
-    Not ``solve_ivp(method="LSODA")``: in scipy 1.17 each of its calls leaks ~1 kB (work arrays
-    kept alive), which a node calling it 25 times a second turns into ~90 MB an hour.
+    """:func:`mc_ros.dynamics.lsoda` from t = 0 to each ``t_eval`` (> 0, ascending): the states
+    there, or None if LSODA fails or returns a non-finite value (the caller falls back to Radau).
     """
-    from scipy.integrate import odeint
-
-    ts = np.concatenate(([0.0], t_eval))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        Y, info = odeint(fun, s0, ts, rtol=rtol, atol=atol, tfirst=True, full_output=True,
-                         mxstep=200_000)
-    if info.get("message", "") != "Integration successful." or not np.all(np.isfinite(Y)):
+    Y = lsoda(fun, s0, np.concatenate(([0.0], t_eval)), rtol, atol)
+    if Y is None or not np.all(np.isfinite(Y)):
         return None
     return Y[1:]
 
 
-class MeanFieldSimulator:
+class MeanFieldSimulator(_SimulatorBase):
     """The mean-field ODE with the simulator interface (see the module docstring)."""
 
     model = "meanfield"
@@ -518,22 +519,6 @@ class MeanFieldSimulator:
         self._params = params
         self.seed = int(seed)
         self.reset()
-
-    @property
-    def params(self) -> Params:
-        return self._params
-
-    @property
-    def sample_period(self) -> float:
-        return self._sample_period
-
-    @property
-    def t(self) -> float:
-        return self._clock.t
-
-    @property
-    def regime(self) -> str:
-        return self._regime.regime
 
     @property
     def state_si(self) -> np.ndarray:
@@ -587,8 +572,7 @@ class MeanFieldSimulator:
         return self._run(_check_duration(duration), *self._clock.plan(_check_duration(duration)))
 
     def advance_samples(self, n: int) -> Samples:
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-            raise ParameterError(f"n = {n!r} must be a non-negative integer")
+        _check_samples(n)
         c = self._clock
         if n == 0:
             return Samples.empty()
