@@ -21,7 +21,6 @@ import argparse
 import json
 import math
 import sys
-import time
 import warnings
 from pathlib import Path
 
@@ -29,6 +28,7 @@ import numpy as np
 
 from . import model
 from .params import PARAM_SPECS, ParameterError, Params, load_params, parse_overrides
+from .progress import Progress
 
 EXIT_USAGE = 2
 PSEUDO = ("Omega",)
@@ -86,30 +86,6 @@ def compute(p: Params, xname: str, xs: np.ndarray, yname: str, ys: np.ndarray) -
             "params_json": json.dumps(p.to_dict())}
 
 
-class Progress:
-    """A one-line progress bar on stderr (silent when not a terminal unless forced)."""
-
-    def __init__(self, total: int, label: str, stream=sys.stderr, force: bool = False):
-        self.total, self.label, self.stream = max(total, 1), label, stream
-        self.enabled = force or getattr(stream, "isatty", lambda: False)()
-        self.t0 = time.monotonic()
-        self.done = 0
-
-    def step(self, n: int = 1) -> None:
-        self.done += n
-        if not self.enabled:
-            return
-        frac = self.done / self.total
-        el = time.monotonic() - self.t0
-        eta = el / frac - el if frac > 0 else 0.0
-        bar = "#" * int(30 * frac)
-        self.stream.write(f"\r{self.label} [{bar:<30}] {self.done}/{self.total} "
-                          f"{el:5.0f}s elapsed, {eta:5.0f}s left")
-        if self.done >= self.total:
-            self.stream.write("\n")
-        self.stream.flush()
-
-
 def limit_cycle_map(p: Params, xname: str, xs, yname: str, ys, progress: bool = True,
                     rtol: float = 1e-8) -> dict:
     """Frequency [Hz] and x_c amplitude [m] (half peak-to-peak) of the limit cycle at every
@@ -121,11 +97,11 @@ def limit_cycle_map(p: Params, xname: str, xs, yname: str, ys, progress: bool = 
     todo = np.argwhere(code == 2)
     freq = np.full(code.shape, np.nan)
     amp = np.full(code.shape, np.nan)
-    bar = Progress(len(todo), "limit cycles", force=progress is True and sys.stderr.isatty())
+    bar = Progress(len(todo), "auto" if progress else "never", unit="limit cycles", digits=0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         prev: tuple | None = None  # continuation along each row: start on the last cycle
-        for i, j in todo:
+        for n_done, (i, j) in enumerate(todo, 1):
             vals = _si_axes(p, {xname: np.array(base["x"][j]), yname: np.array(base["y"][i])})
             q = p.replace(**{k: float(v) for k, v in vals.items()})
             start = prev[1] if prev is not None and prev[0] == (i, j - 1) else None
@@ -135,7 +111,8 @@ def limit_cycle_map(p: Params, xname: str, xs, yname: str, ys, progress: bool = 
                 prev = ((i, j), tc.final_state)
             else:
                 prev = None
-            bar.step()
+            bar.update(n_done)
+    bar.close()
     base.update(limit_cycle_frequency_hz=freq, limit_cycle_amplitude_x_c=amp)
     return base
 

@@ -30,12 +30,12 @@ import argparse
 import json
 import math
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 from .params import PARAM_SPECS, ParameterError, Params, load_params
+from .progress import Progress
 from .simulator import (DEFAULT_MAX_STEP, DEFAULT_SAMPLE_PERIOD, SAMPLE_FIELDS, Samples,
                         make_simulator)
 
@@ -147,43 +147,6 @@ class McapWriter:
 
 #: Output formats by file extension: factory(path, info) -> writer with write(samples), close().
 WRITERS = {".npz": NpzWriter, ".csv": CsvWriter, ".mcap": McapWriter}
-
-
-# ---------------------------------------------------------------------------------------------
-# Progress bar
-# ---------------------------------------------------------------------------------------------
-
-class Progress:
-    """A one-line progress bar on stderr (shown after ``delay`` seconds of wall time)."""
-
-    def __init__(self, total: float, mode: str = "auto", delay: float = 1.0, stream=None):
-        self.total, self.stream = total, stream or sys.stderr
-        self.enabled = mode == "always" or (mode == "auto" and self.stream.isatty())
-        self.delay = 0.0 if mode == "always" else delay
-        self.t0 = time.monotonic()
-        self.shown = False
-        self.last = 0.0
-
-    def update(self, done: float) -> None:
-        if not self.enabled:
-            return
-        now = time.monotonic()
-        if now - self.t0 < self.delay or (now - self.last < 0.2 and done < self.total):
-            return
-        self.last = now
-        frac = min(done / self.total, 1.0) if self.total > 0 else 1.0
-        el = now - self.t0
-        eta = el * (1 - frac) / frac if frac > 0 else float("inf")
-        bar = "#" * int(30 * frac)
-        self.stream.write(f"\r[{bar:<30s}] {100 * frac:5.1f}% {done:.1f}/{self.total:g} s "
-                          f"simulated, {el:.0f} s elapsed, ETA {eta:.0f} s ")
-        self.stream.flush()
-        self.shown = True
-
-    def close(self) -> None:
-        if self.shown:
-            self.stream.write("\n")
-            self.stream.flush()
 
 
 # ---------------------------------------------------------------------------------------------
