@@ -581,7 +581,9 @@ def phase_grid(p: Params, **axes) -> tuple[np.ndarray, dict]:
     ``axes`` maps parameter names to 1-D arrays of SI values (e.g. ``N_c=..., v_u=...``);
     the result has shape ``(len(axis1), len(axis2), ...)`` in keyword order. Vectorised:
     one fixed-point solve, one coefficient evaluation, eigenvalues only for unstable points.
-    Also returns the coefficients and the linear oscillation frequency [Hz] (NaN if none).
+    Also returns the coefficients, the linear oscillation frequency [Hz] (NaN if none), the
+    Hopf function (NaN where C <= 0 for the quartic), the discriminant and whether a fixed
+    point exists, on the same grid.
     """
     names = list(axes)
     grids = np.meshgrid(*[np.asarray(axes[k], dtype=float) for k in names], indexing="ij")
@@ -591,19 +593,26 @@ def phase_grid(p: Params, **axes) -> tuple[np.ndarray, dict]:
         A, B, C = _char_coeffs(J)
         code = phase_codes_koff0(A, B, C, J)
         coeffs = {"A": A, "B": B, "C": C}
-        freq = np.where(code <= 2, np.sqrt(np.maximum(B, 0)), np.nan)
+        exists = np.ones(code.shape, dtype=bool)
+        hopf = hopf_function_koff0(A, B, C)
+        disc = discriminant_cubic(A, B, C)
+        freq = np.sqrt(np.maximum(B, 0))
     else:
         fp = fixed_point(d)
         J = jacobian(d, fp)
         A, B, C, D = _char_coeffs4(J)
         code = phase_codes(A, B, C, D, fp.exists, J)
         coeffs = {"A": A, "B": B, "C": C, "D": D}
+        exists = np.broadcast_to(fp.exists, code.shape)
+        hopf = np.where(C > 0, hopf_function(A, B, C, D), np.nan)
+        disc = discriminant(A, B, C, D)
         with np.errstate(invalid="ignore"):
             freq = np.sqrt(C / A)
     omega_d0 = np.broadcast_to(d.tau, code.shape) ** -1
     with np.errstate(invalid="ignore"):
         freq_hz = np.where(np.isin(code, (1, 2)), freq * omega_d0 / (2 * np.pi), np.nan)
-    return code, {"coefficients": coeffs, "hopf_frequency_hz": freq_hz, "axes": names}
+    return code, {"coefficients": coeffs, "hopf_frequency_hz": freq_hz, "axes": names,
+                  "hopf_function": hopf, "discriminant": disc, "fixed_point_exists": exists}
 
 
 def _dimensionless_grid(p: Params, values: dict) -> Dimensionless:

@@ -53,35 +53,13 @@ def _si_axes(p: Params, axes: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 def compute(p: Params, xname: str, xs: np.ndarray, yname: str, ys: np.ndarray) -> dict:
     """Phase codes on the (x, y) grid; result arrays have shape (len(ys), len(xs))."""
     xs, ys = np.asarray(xs, float), np.asarray(ys, float)
-    X, Y = np.meshgrid(xs, ys)
-    values = _si_axes(p, {xname: X.ravel(), yname: Y.ravel()})
-    d = model._dimensionless_grid(p, values)
-    if np.all(np.asarray(d.k_off) == 0):
-        J = model.jacobian_koff0(d)
-        A, B, C = model._char_coeffs(J)
-        code = model.phase_codes_koff0(A, B, C, J)
-        exists = np.ones(code.shape, dtype=bool)
-        hopf = model.hopf_function_koff0(A, B, C)
-        disc = model.discriminant_cubic(A, B, C)
-        freq = np.sqrt(np.maximum(B, 0))
-    else:
-        fp = model.fixed_point(d)
-        exists = np.broadcast_to(fp.exists, X.ravel().shape)
-        J = model.jacobian(d, fp)
-        A, B, C, D = model._char_coeffs4(J)
-        code = model.phase_codes(A, B, C, D, fp.exists, J)
-        hopf = np.where(C > 0, model.hopf_function(A, B, C, D), np.nan)
-        disc = model.discriminant(A, B, C, D)
-        with np.errstate(invalid="ignore"):
-            freq = np.sqrt(C / A)
-    om = np.broadcast_to(1.0 / np.asarray(d.tau), code.shape)
-    freq_hz = np.where(np.isin(code, (1, 2)), freq * om / (2 * np.pi), np.nan)
-    shape = X.shape
+    axes = _si_axes(p, {yname: ys, xname: xs})  # rows y, columns x
+    code, info = model.phase_grid(p, **axes)
     return {"x_name": xname, "y_name": yname, "x": xs, "y": ys,
-            "phase": code.reshape(shape).astype(np.int8), "phase_names": np.array(list(model.PHASES)),
-            "hopf_function": hopf.reshape(shape), "discriminant": disc.reshape(shape),
-            "linear_frequency_hz": freq_hz.reshape(shape),
-            "fixed_point_exists": exists.reshape(shape),
+            "phase": code.astype(np.int8), "phase_names": np.array(list(model.PHASES)),
+            "hopf_function": info["hopf_function"], "discriminant": info["discriminant"],
+            "linear_frequency_hz": info["hopf_frequency_hz"],
+            "fixed_point_exists": np.asarray(info["fixed_point_exists"]),
             "saddle_node_N_c": float(model.saddle_node_N_c(p.dimensionless())),
             "params_json": json.dumps(p.to_dict())}
 
