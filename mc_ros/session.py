@@ -63,9 +63,11 @@ class _Cdr:
 
     def __init__(self):
         self.buf = bytearray(b"\x00\x01\x00\x00")
+        self.padding: list[int] = []  # offsets of alignment bytes (their value carries nothing)
 
     def _align(self, n: int) -> None:
         pad = (-(len(self.buf) - 4)) % n
+        self.padding.extend(range(len(self.buf), len(self.buf) + pad))
         self.buf.extend(b"\x00" * pad)
 
     def u8(self, v: int) -> None:
@@ -133,6 +135,12 @@ def parameter_event_cdr(stamp_ns: int, node: str, changed: Mapping[str, Any] = (
     ``changed``/``new``: name -> value (bool, int, float, str, list of float, or None for
     PARAMETER_NOT_SET); ``deleted``: names. ``node``: fully qualified (``/sim_node``).
     """
+    return bytes(_parameter_event_writer(stamp_ns, node, changed, new, deleted).buf)
+
+
+def _parameter_event_writer(stamp_ns: int, node: str, changed: Mapping[str, Any] = (),
+                            new: Mapping[str, Any] = (), deleted: Iterable[str] = ()) -> _Cdr:
+    """The writer behind :func:`parameter_event_cdr` (keeps its padding offsets)."""
     w = _Cdr()
     sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
     w.i32(sec)
@@ -143,7 +151,7 @@ def parameter_event_cdr(stamp_ns: int, node: str, changed: Mapping[str, Any] = (
         for name, value in group.items():
             w.string(name)
             _parameter_value(w, value)
-    return bytes(w.buf)
+    return w
 
 
 # -- schedule -----------------------------------------------------------------------------------

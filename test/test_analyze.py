@@ -20,7 +20,7 @@ import pytest
 from mc_ros import analyze as cli
 from mc_ros.analysis import analyze, load_recording
 from mc_ros.params import Params
-from mc_ros.session import parameter_event_cdr, record_session
+from mc_ros.session import _parameter_event_writer, parameter_event_cdr, record_session
 
 REPO = Path(__file__).resolve().parents[1]
 V_LC = 1.23475e-6
@@ -379,13 +379,17 @@ def test_parameter_event_cdr_matches_rclpy():
         Parameter(name="N_c", value=ParameterValue(type=2, integer_value=10)),
         Parameter(name="record", value=ParameterValue(type=1, bool_value=True)),
         Parameter(name="frame_id", value=ParameterValue(type=4, string_value="abc"))]
-    ours = parameter_event_cdr(12_000_005_000, "/fa1/sim_node", changed={
-        "v_u": 1.2e-6, "N_c": 10, "record": True, "frame_id": "abc"})
+    changed = {"v_u": 1.2e-6, "N_c": 10, "record": True, "frame_id": "abc"}
+    ours = parameter_event_cdr(12_000_005_000, "/fa1/sim_node", changed=changed)
     assert deserialize_message(ours, ParameterEvent) == m
     ref = bytes(serialize_message(m))
-    # equal up to rmw's uninitialised alignment padding (and its trailing bytes)
-    same = sum(a == b for a, b in zip(ours, ref))
-    assert ref[:len(ours)][:40] == ours[:40] and same > 0.85 * len(ours)
+    # Byte for byte equal except alignment padding, which rmw leaves uninitialised (so it
+    # varies run to run), and rmw's trailing bytes past the payload.
+    padding = set(_parameter_event_writer(12_000_005_000, "/fa1/sim_node", changed).padding)
+    assert len(padding) > 0 and len(ref) >= len(ours)
+    differ = [i for i in range(len(ours)) if ours[i] != ref[i] and i not in padding]
+    assert differ == [], f"non-padding bytes differ at {differ}"
+    assert all(ours[i] == 0 for i in padding)
 
 
 def test_no_rclpy_in_offline_modules():
