@@ -147,13 +147,22 @@ def _load_factor(y, c, ep, en, qp, qn, i):
 
 @njit(cache=True)
 def run_segments(rng, par, bm, ac, ist, fst, seg, rec, out, rate_d, rate_s, rate_c,
-                 qp_m, qn_m, qp_c, qn_c):
+                 qp_m, qn_m, qp_c, qn_c, max_stops):
     """Simulate consecutive segments of durations ``seg`` [s].
 
     At the end of segment s with ``rec[s]`` true, a sample row (columns :data:`OUT`) is written
     to the next row of ``out``. ``rate_d``, ``rate_s``, ``qp_m``, ``qn_m`` (size >= N_m) and
     ``rate_c``, ``qp_c``, ``qn_c`` (size >= N_c) are scratch arrays. State arrays are updated in
-    place. Returns the number of rows written.
+    place.
+
+    ``max_stops`` > 0 bounds the work of the call: after that many stops (events or max_step
+    moves) it returns early, mid-segment, with the time still to simulate in that segment
+    written back to ``seg[s]``; calling again with ``seg[s:]`` continues the same trajectory
+    bit for bit (the random stream and every state variable carry over). ``max_stops`` <= 0:
+    no bound.
+
+    Returns ``(rows written, s)``: s = -1 when every segment was completed, else the index of
+    the interrupted segment.
 
     The load factors exp(c |X - b|) are evaluated as exp(+-c X) * exp(-+c b): two exponentials
     per stop instead of one per molecule (the anchor factors are computed exactly from the
@@ -220,9 +229,14 @@ def run_segments(rng, par, bm, ac, ist, fst, seg, rec, out, rate_d, rate_s, rate
     t_tot = 0.0
 
     irow = 0
+    s_stop = -1
     for s in range(seg.shape[0]):
         remaining = seg[s]
         while remaining > 0.0:
+            if max_stops > 0 and c_stop >= max_stops:
+                seg[s] = remaining
+                s_stop = s
+                break
             c_stop += 1
             # ---- rates at the current extensions (frozen until the next stop) ----------
             r_md = 0.0
@@ -370,6 +384,8 @@ def run_segments(rng, par, bm, ac, ist, fst, seg, rec, out, rate_d, rate_s, rate
                 fst[1] += X
                 X = 0.0
 
+        if s_stop >= 0:
+            break
         if rec[s]:
             sy = 0.0
             for i in range(n_m):
@@ -400,7 +416,7 @@ def run_segments(rng, par, bm, ac, ist, fst, seg, rec, out, rate_d, rate_s, rate
     fst[3] += int_fc
     fst[4] += t_noc
     fst[5] += t_tot
-    return irow
+    return irow, s_stop
 
 
 def motor_renewal_clamped(p, k_max: int = 400):

@@ -71,6 +71,12 @@ DEFAULT_TICK_RATE = {"stochastic": MAX_TICK_RATE, "meanfield": 25.0}
 #: node makes no sense).
 MAX_COUNT = 100_000
 DIAGNOSTICS_PERIOD = 1.0  # [s]
+#: Share of the tick period the simulator may compute in one tick; the rest is left for
+#: publishing, recording and the parameter/service callbacks, so that extreme but valid
+#: parameters (very fast rates, a stiff ODE) slow the stream instead of freezing the node.
+TICK_BUDGET_FRACTION = 0.8
+#: Wall-clock budget [s] of the start-up warm-up step (numba compile or cache load included).
+WARM_UP_BUDGET = 2.0
 _FLOAT_MAX = sys.float_info.max
 _DIAG_LEVEL = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN,
                "error": DiagnosticStatus.ERROR}
@@ -203,7 +209,8 @@ class SimNode(Node):
         sim_class = StochasticSimulator if model == "stochastic" else MeanFieldSimulator
         self._sim = sim_class(self._params, seed=self._seed, sample_period=self._dt)
         try:  # compile the numba kernels before the clock starts (a throwaway copy)
-            sim_class(self._params, seed=self._seed, sample_period=self._dt).advance(self._dt)
+            sim_class(self._params, seed=self._seed, sample_period=self._dt).advance_samples(
+                1, budget_s=WARM_UP_BUDGET)
         except Exception as exc:  # noqa: BLE001
             self.get_logger().warning(f"kernel warm-up failed: {exc}")
         self._prediction = self._predict(self._params)
@@ -244,6 +251,8 @@ class SimNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         tick_rate = float(self.get_parameter("tick_rate").value)
         self._tick_period = 1.0 / min(tick_rate, self._rate)
+        self._tick_budget = TICK_BUDGET_FRACTION * self._tick_period
+        self._last_budget_exceeded = 0
         # t0 and the pacing start at the first tick (after a recording has been opened), so
         # start-up work is not counted as lag
         self._t0 = self.get_clock().now().nanoseconds
@@ -483,7 +492,8 @@ class SimNode(Node):
     def _produce(self, n: int) -> int:
         sim = self._sim
         adv = getattr(sim, "advance_samples", None)
-        samples = adv(n) if adv is not None else sim.advance(n * self._dt)
+        samples = (adv(n, budget_s=self._tick_budget) if adv is not None
+                   else sim.advance(n * self._dt))
         m = len(samples.t)
         for ev in getattr(samples, "events", ()) or ():
             self.get_logger().info(f"simulator: {ev}")
@@ -685,7 +695,11 @@ class SimNode(Node):
             "paused": str(self._paused).lower(),
             "regime": str(getattr(self._sim, "regime", "ok")),
             "non_finite_replaced": str(self._nonfinite),
+            "budget_exceeded": str(self._budget_exceeded()),
         }
+
+    def _budget_exceeded(self) -> int:
+        return int(getattr(self._sim, "budget_exceeded", 0))
 
     def _publish_diagnostics(self) -> None:
         values = self.diagnostics_values()
@@ -701,7 +715,14 @@ class SimNode(Node):
             message = (f"cannot keep up: achieved real_time_factor {achieved or '?'} of "
                        f"{self._factor:g} requested, {new_overruns} overruns in the last "
                        f"{DIAGNOSTICS_PERIOD:g} s, {self._pacer.resyncs} resyncs")
+            new_budget = self._budget_exceeded() - self._last_budget_exceeded
+            if new_budget:
+                message += (f"; {new_budget} ticks used their whole "
+                            f"{self._tick_budget * 1e3:.3g} ms compute budget (the simulation "
+                            "itself is slower than requested: very fast rates or a stiff "
+                            "parameter set)")
             self.get_logger().warning(message)
+        self._last_budget_exceeded = self._budget_exceeded()
         if values["regime"] == "runaway":
             level = "warn"
             message += "; runaway regime (clutches slipping)"

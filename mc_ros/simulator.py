@@ -25,7 +25,12 @@ Common interface (all quantities SI):
   (``k`` >= 1, counted in integers, so no drift; a duration that lands within 1e-9 sample
   periods of a grid point lands on it). Repeated calls stream; nothing accumulates. For the
   stochastic model, splitting a run at grid points gives bit-identical samples.
-* ``.advance_samples(n) -> Samples`` -- exactly ``n`` more grid samples.
+* ``.advance_samples(n, budget_s=None) -> Samples`` -- exactly ``n`` more grid samples; with a
+  wall-clock ``budget_s`` [s] it returns after about that long with the samples completed so
+  far (possibly none, possibly fewer than ``n``), keeping the partial progress of the
+  interrupted sample where the model allows it (stochastic: bit-identical continuation;
+  mean-field: a sample that does not finish in the budget is redone next call).
+  ``.budget_exceeded`` counts the calls that ran out of budget.
 * ``.set_params(params) -> list[str]`` -- new parameters from now on; the returned strings
   describe what changed (e.g. clutches removed when ``N_c`` is lowered: free ones first, then
   attached ones). For the stochastic model ``N_m`` and ``N_c`` must be integral
@@ -52,7 +57,9 @@ from __future__ import annotations
 
 import copy
 import math
+import time
 import warnings
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -147,6 +154,16 @@ class _Clock:
         self.sp = _check_positive("sample_period", sample_period)
         self.k = 0
         self.frac = 0.0
+        #: exact time still to simulate in the current sample after a budget interruption
+        #: (sp - frac rounds; the stochastic continuation must be bit-identical), else None
+        self.left: float | None = None
+
+    def rest(self) -> float:
+        """Time [s] from now to the next grid point."""
+        return self.left if self.left is not None else self.sp - self.frac
+
+    def move(self, k: int, frac: float, left: float | None = None) -> None:
+        self.k, self.frac, self.left = k, frac, left
 
     @property
     def t(self) -> float:
@@ -162,7 +179,7 @@ class _Clock:
         segs: list[float] = []
         rec: list[bool] = []
         if n_whole >= 1:
-            segs.append(self.sp - self.frac)
+            segs.append(self.rest())
             rec.append(True)
             segs.extend([self.sp] * (n_whole - 1))
             rec.extend([True] * (n_whole - 1))
@@ -232,8 +249,22 @@ def _check_samples(n) -> None:
         raise ParameterError(f"n = {n!r} must be a non-negative integer")
 
 
+def _check_budget(budget_s) -> float | None:
+    """``advance_samples``'s wall-clock budget [s]: None (no bound) or a positive number."""
+    if budget_s is None:
+        return None
+    if isinstance(budget_s, bool) or not isinstance(budget_s, (int, float, np.floating)) \
+            or not (budget_s > 0 and math.isfinite(budget_s)):
+        raise ParameterError(f"budget_s = {budget_s!r} must be a positive number of seconds "
+                             "or None")
+    return float(budget_s)
+
+
 class _SimulatorBase:
     """What both simulators share: the parameters, the sample grid clock and the regime."""
+
+    #: calls of ``advance_samples`` that ran out of their wall-clock budget
+    budget_exceeded: int = 0
 
     @property
     def params(self) -> Params:
@@ -365,31 +396,116 @@ class StochasticSimulator(_SimulatorBase):
         """Simulate ``duration`` [s]; samples with t in (t_prev, t_prev + duration]."""
         return self._run(*self._clock.plan(_check_duration(duration)))
 
-    def advance_samples(self, n: int) -> Samples:
-        """Simulate up to exactly ``n`` more grid samples."""
+    def advance_samples(self, n: int, budget_s: float | None = None) -> Samples:
+        """Simulate up to exactly ``n`` more grid samples (fewer if ``budget_s`` [s] runs out)."""
         _check_samples(n)
+        budget = _check_budget(budget_s)
         c = self._clock
-        segs = ([c.sp - c.frac] + [c.sp] * (int(n) - 1)) if n > 0 else []
-        return self._run(segs, [True] * len(segs), c.k + int(n), 0.0 if n > 0 else c.frac)
+        segs = ([c.rest()] + [c.sp] * (int(n) - 1)) if n > 0 else []
+        if budget is None:
+            return self._run(segs, [True] * len(segs), c.k + int(n), 0.0 if n > 0 else c.frac)
+        return self._run_budgeted(segs, budget)
+
+    #: the kernel's cost [s] per stop and "visit" (each stop visits every attached motor and
+    #: clutch, plus a fixed part worth ~:data:`_STOP_FIXED_VISITS` visits: random draws, the
+    #: filament move): a first guess, then the median of the last measurements (robust to a
+    #: compile or a GC pause), each from a call of >= :data:`_MEASURE_VISITS` visits with the
+    #: Python-to-numba call overhead :data:`_CALL_OVERHEAD` [s] taken off
+    _STOP_COST_GUESS = 2e-8
+    _STOP_FIXED_VISITS = 4
+    _MEASURE_VISITS = 200
+    _CALL_OVERHEAD = 4e-5
+
+    def _stop_cost(self) -> float:
+        costs = getattr(self, "_stop_costs", None)
+        return float(np.median(costs)) if costs else self._STOP_COST_GUESS
+
+    def _measured(self, seconds: float, visits: float) -> None:
+        if visits >= self._MEASURE_VISITS:
+            if getattr(self, "_stop_costs", None) is None:
+                self._stop_costs = deque(maxlen=9)
+            busy = max(seconds - self._CALL_OVERHEAD, 0.2 * seconds)
+            self._stop_costs.append(busy / visits)
+
+    def _visits(self) -> int:
+        return self._STOP_FIXED_VISITS + int(self._ist[_k.IST["n_m"]] + self._ist[_k.IST["n_c"]])
+
+    def _run_budgeted(self, segs: list[float], budget: float) -> Samples:
+        """``advance_samples`` in kernel calls of a bounded number of stops until ``budget``
+        [s] of wall time is used; the interrupted sample's progress is kept in the clock.
+
+        Each call is given half the time left, at the measured cost per stop and attached
+        molecule, assuming every stop binds one more molecule, so a growing population cannot
+        overrun the budget by much.
+        """
+        c = self._clock
+        deadline = time.perf_counter() + budget
+        before = self._fst[list(self._INTEGRALS)].copy()
+        seg = np.asarray(segs, dtype=np.float64)
+        rows, done, s_stop = [], 0, -1
+        i_stops = _k.IST["stops"]
+        n_all = self._STOP_FIXED_VISITS + int(self._ist[_k.IST["N_m"]] + self._ist[_k.IST["N_c"]])
+        while seg.size:
+            left = deadline - time.perf_counter() - self._CALL_OVERHEAD
+            if left <= 0 and rows:  # every call makes some progress, however small the budget
+                break
+            left = max(left, 0.0)
+            n_att = self._visits()
+            cost = self._stop_cost()
+            # worst case every stop binds one more molecule until all are bound: S stops cost
+            # at most cost * S * min(n_att + S / 2, n_all); spend half the time left
+            s_grow = math.sqrt(n_att * n_att + left / cost) - n_att
+            s_full = 0.5 * left / (cost * n_all)
+            max_stops = max(10, int(max(s_grow, s_full)))
+            stops0, t_start = int(self._ist[i_stops]), time.perf_counter()
+            out, s_stop = self._kernel(seg, np.ones(seg.size, dtype=np.bool_), max_stops)
+            visits = (int(self._ist[i_stops]) - stops0) * 0.5 * (n_att + self._visits())
+            self._measured(time.perf_counter() - t_start, visits)
+            rows.append(out)
+            done += out.shape[0]
+            if s_stop < 0:
+                seg = seg[:0]
+                break
+            seg = seg[s_stop:]
+        left = None
+        if seg.size:
+            self.budget_exceeded += 1
+            left = float(seg[0])  # exact time still to simulate in the unfinished sample
+        out = np.concatenate(rows) if rows else np.zeros((0, len(_k.OUT)))
+        return self._samples(out, c.k + done, 0.0 if left is None else c.sp - left, before,
+                             left)
+
+    def _kernel(self, seg: np.ndarray, rec: np.ndarray, max_stops: int = 0):
+        """One kernel call over ``seg`` (modified in place when interrupted): (rows, s_stop)."""
+        out = np.zeros((int(rec.sum()), len(_k.OUT)))
+        irow, s_stop = _k.run_segments(self._rng, self._par, self._bm, self._ac, self._ist,
+                                       self._fst, seg, rec, out, *self._scratch, max_stops)
+        return out[:irow], int(s_stop)
 
     def _run(self, segs, rec, k_new, frac_new) -> Samples:
-        c = self._clock
-        n_rec = int(sum(rec))
-        out = np.zeros((n_rec, len(_k.OUT)))
-        fst = self._fst
-        i_fm, i_fc, i_time = _k.FST["int_F_motor"], _k.FST["int_F_clutch"], _k.FST["time"]
-        before = fst[[i_fm, i_fc, i_time]].copy()
+        before = self._fst[list(self._INTEGRALS)].copy()
+        out = np.zeros((0, len(_k.OUT)))
         if segs:
-            _k.run_segments(self._rng, self._par, self._bm, self._ac, self._ist, fst,
-                            np.asarray(segs, dtype=np.float64), np.asarray(rec, dtype=np.bool_),
-                            out, *self._scratch)
+            out, _ = self._kernel(np.asarray(segs, dtype=np.float64),
+                                  np.asarray(rec, dtype=np.bool_))
+        return self._samples(out, k_new, frac_new, before)
+
+    _INTEGRALS = (_k.FST["int_F_motor"], _k.FST["int_F_clutch"], _k.FST["time"])
+
+    def _samples(self, out: np.ndarray, k_new: int, frac_new: float,
+                 before: np.ndarray, left: float | None = None) -> Samples:
+        """Samples from the kernel's rows; moves the clock to (k_new, frac_new). ``before``:
+        the force and time integrals (``_INTEGRALS``) before the kernel ran."""
+        c = self._clock
+        n_rec = out.shape[0]
+        fst = self._fst
         k0 = c.k
-        c.k, c.frac = k_new, frac_new
+        c.move(k_new, frac_new, left)
         k = np.arange(k0 + 1, k0 + 1 + n_rec, dtype=np.int64)
         t = k * c.sp
         p = self._params
         traction = out[:, _k.OUT["traction"]].copy()
-        d_fm, d_fc, d_t = fst[[i_fm, i_fc, i_time]] - before
+        d_fm, d_fc, d_t = fst[list(self._INTEGRALS)] - before
         events = []
         if d_t > 0:
             events = self._regime.update(d_fm / d_t, d_fc / d_t, d_t, p, c.t)
@@ -405,7 +521,7 @@ class StochasticSimulator(_SimulatorBase):
             "model": self.model, "params": self._params.to_dict(), "seed": self.seed,
             "sample_period": self._sample_period, "max_step": self.max_step,
             "clamped": self.clamped, "initial": self.initial,
-            "k": self._clock.k, "frac": self._clock.frac,
+            "k": self._clock.k, "frac": self._clock.frac, "left": self._clock.left,
             "bm": self._bm.copy(), "ac": self._ac.copy(), "ist": self._ist.copy(),
             "fst": self._fst.copy(), "rng": copy.deepcopy(self._rng.bit_generator.state),
             "regime": self._regime.state(),
@@ -423,7 +539,7 @@ class StochasticSimulator(_SimulatorBase):
         self.clamped = bool(state["clamped"])
         self.initial = state["initial"]
         self._clock = _Clock(self._sample_period)
-        self._clock.k, self._clock.frac = int(state["k"]), float(state["frac"])
+        self._clock.move(int(state["k"]), float(state["frac"]), state.get("left"))
         self._bm = np.array(state["bm"], dtype=np.float64)
         self._ac = np.array(state["ac"], dtype=np.float64)
         self._ist = np.array(state["ist"], dtype=np.int64)
@@ -494,6 +610,22 @@ def _lsoda_odeint(fun, s0, t_eval, rtol, atol):
     if Y is None or not np.all(np.isfinite(Y)):
         return None
     return Y[1:]
+
+
+class _OverBudget(Exception):
+    """An integration ran past its wall-clock deadline (raised from inside the right-hand side)."""
+
+
+def _with_deadline(fun, deadline: float):
+    """``fun`` that raises :class:`_OverBudget` once ``time.perf_counter()`` passes ``deadline``."""
+    clock = time.perf_counter
+
+    def bounded(tau, s):
+        if clock() > deadline:
+            raise _OverBudget
+        return fun(tau, s)
+
+    return bounded
 
 
 class MeanFieldSimulator(_SimulatorBase):
@@ -571,15 +703,45 @@ class MeanFieldSimulator(_SimulatorBase):
     def advance(self, duration: float) -> Samples:
         return self._run(_check_duration(duration), *self._clock.plan(_check_duration(duration)))
 
-    def advance_samples(self, n: int) -> Samples:
+    def advance_samples(self, n: int, budget_s: float | None = None) -> Samples:
         _check_samples(n)
-        c = self._clock
+        budget = _check_budget(budget_s)
         if n == 0:
             return Samples.empty()
-        dur = (c.sp - c.frac) + (int(n) - 1) * c.sp
-        return self._run(dur, [dur], [True] * int(n), c.k + int(n), 0.0)
+        if budget is None:
+            return self._run_samples(int(n))
+        return self._run_budgeted(int(n), time.perf_counter() + budget)
 
-    def _run(self, duration, segs, rec, k_new, frac_new) -> Samples:
+    def _run_samples(self, n: int, deadline: float | None = None) -> Samples:
+        c = self._clock
+        dur = (c.sp - c.frac) + (n - 1) * c.sp
+        return self._run(dur, [dur], [True] * n, c.k + n, 0.0, deadline)
+
+    def _run_budgeted(self, n: int, deadline: float) -> Samples:
+        """``n`` samples in integrations of at most ``_chunk`` samples until ``deadline``
+        (perf_counter) passes. An integration cut by the deadline is discarded (the state stays
+        at the last finished sample) and halves ``_chunk``; a call that finishes doubles it
+        (no limit again from 4096 on)."""
+        parts: list[Samples] = []
+        left = n
+        chunk = getattr(self, "_chunk", None)  # None: no limit (until a deadline is missed)
+        while left > 0:
+            m = left if chunk is None else min(left, chunk)
+            try:
+                parts.append(self._run_samples(m, deadline))
+            except _OverBudget:
+                self._chunk = max(1, m // 2)
+                break
+            left -= m
+            if left and time.perf_counter() >= deadline:
+                break
+        if left:
+            self.budget_exceeded += 1
+        elif chunk is not None:
+            self._chunk = None if 2 * chunk >= 1 << 12 else 2 * chunk
+        return Samples.concatenate(parts)
+
+    def _run(self, duration, segs, rec, k_new, frac_new, deadline=None) -> Samples:
         from scipy.integrate import solve_ivp
 
         c = self._clock
@@ -603,6 +765,8 @@ class MeanFieldSimulator(_SimulatorBase):
                 t_eval = np.append(t_eval, tau_end)
             t_eval = np.minimum(t_eval, tau_end)
             fun = _safe_rhs(d, self.law)
+            if deadline is not None:
+                fun = _with_deadline(fun, deadline)
             Y = _lsoda_odeint(fun, s0, t_eval, self.rtol, self.atol)
             if Y is None:
                 with warnings.catch_warnings():
@@ -616,7 +780,7 @@ class MeanFieldSimulator(_SimulatorBase):
             Y = Y * scale
             out = Y[:n_rec]
             self._s = Y[-1].copy()
-        c.k, c.frac = k_new, frac_new
+        c.move(k_new, frac_new)
         x_c, y = out[:, 0], out[:, 1]
         n_m, n_c = np.maximum(out[:, 2], 0.0), np.maximum(out[:, 3], 0.0)
         traction = n_c * p.kappa_c * x_c
@@ -646,7 +810,7 @@ class MeanFieldSimulator(_SimulatorBase):
         self.law, self.rtol, self.atol = state["law"], float(state["rtol"]), float(state["atol"])
         self.initial = copy.deepcopy(state["initial"])
         self._clock = _Clock(self._sample_period)
-        self._clock.k, self._clock.frac = int(state["k"]), float(state["frac"])
+        self._clock.move(int(state["k"]), float(state["frac"]))
         self._s = np.array(state["s"], dtype=float)
         self._x_ref = float(state["x_ref"])
         self._regime = _RegimeDetector()

@@ -69,6 +69,10 @@ def values_of(probe, topic):
     return np.array([m.data for _, m in probe.received[topic]])
 
 
+def diag_values_of(status) -> dict[str, str]:
+    return {kv.key: kv.value for kv in status.values}
+
+
 def diags(probe, node="/sim_node"):
     return [diag_values(m) for _, m in probe.received.get("/diagnostics", [])
             if m.status and m.status[0].hardware_id == node]
@@ -421,3 +425,39 @@ def test_bad_startup_parameters_exit_2(start_node, args, needle):
     out = node.output()
     lines = [ln for ln in out.splitlines() if ln.startswith("sim_node:")]
     assert len(lines) == 1 and needle in lines[0], out
+
+
+@pytest.mark.parametrize("model, extreme", [
+    ("meanfield", {"Gamma": 1e-30}),              # the ODE crawls: minutes per sample
+    ("stochastic", {"k_on": 1e10, "k_off": 1e10}),  # ~1e11 events per simulated second
+])
+def test_extreme_parameters_slow_the_stream_never_freeze_the_node(probe, start_node, tmp_path,
+                                                                    model, extreme):
+    from mc_ros.params import Params, load_params
+
+    sane = Params() if model == "meanfield" else load_params("stochastic_cycles")[0]
+    args = ["-p", f"model:={model}", "-p", "record:=true", "-p", f"record_dir:={tmp_path}"]
+    for name, value in extreme.items():
+        args += ["-p", f"{name}:={value!r}"]
+    node = start_node(*args)
+    subscribe_all(probe)
+
+    def budget_warnings():
+        return [m.status[0] for _, m in probe.received.get("/diagnostics", [])
+                if m.status and "compute budget" in m.status[0].message]
+
+    probe.spin_until(lambda: budget_warnings(), 40, "the compute-budget WARN on /diagnostics")
+    status = budget_warnings()[0]
+    assert status.level == DiagnosticStatus.WARN
+    assert int(diag_values_of(status)["budget_exceeded"]) > 0
+    node.wait_for_line(r"WARN.*compute budget", timeout=10)
+    # the node still answers (a frozen tick would leave this call unanswered)
+    res = probe.set_parameters("/sim_node", [(n, getattr(sane, n)) for n in extreme])
+    assert all(r.successful for r in res), [r.reason for r in res]
+    i = probe.count("/n_m")
+    probe.spin_until(lambda: probe.count("/n_m") >= i + 200, 30, "the stream at sane values")
+    assert node.stop() == 0
+    bag = read_bag(one_bag(tmp_path))
+    k = np.round((bag["n_m"].log_time_ns - bag["n_m"].log_time_ns[0]) / PERIOD_NS)
+    np.testing.assert_array_equal(k, np.arange(len(k)))  # nothing lost, nothing doubled
+    assert len(k) >= 200
