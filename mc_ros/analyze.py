@@ -72,7 +72,8 @@ def format_table(doc: dict) -> str:
         x = s["observed"]["signals"].get("x_c") or {}
         pred = s["predicted"] or {}
         lc = pred.get("limit_cycle") or {}
-        changed = ",".join(f"{k}={v:g}" for k, v in s["changed"].items()) or "start"
+        changed = ",".join((["reset"] if s.get("reset") else [])
+                           + [f"{k}={v:g}" for k, v in s["changed"].items()]) or "start"
         agrees = s["agrees"]
         rows.append([str(s["index"]), f"{s['start']:.2f}-{s['end']:.2f}", changed,
                      s["observed"]["class"] or "-", _fmt(x.get("frequency_hz")),

@@ -49,7 +49,7 @@ from std_srvs.srv import SetBool, Trigger
 from mc_ros import __version__
 from mc_ros.pacing import Pacer
 from mc_ros.params import PARAM_SPECS, ParameterError, Params, load_params
-from mc_ros.recording import BagWriter, RecordingError, cdr, mc_ros_metadata
+from mc_ros.recording import RESET_METADATA, BagWriter, RecordingError, cdr, mc_ros_metadata
 from mc_ros.recording.msgdefs import qos_from_rclpy
 from mc_ros.recording.samples import (
     FLOAT64_TOPICS, SAMPLE_TOPICS, TRACTION_TOPIC, stamp_function, stream_qos_depth,
@@ -644,6 +644,13 @@ class SimNode(Node):
         self._apply_deferred(now)
         self._sim.reset(seed=self._seed)
         k = self._k + 1
+        if self._bag is not None:  # the analysis cuts the recording here (docs/recording.md)
+            try:
+                self._bag.add_metadata(RESET_METADATA, {
+                    "log_time_ns": self._stamp(k), "k": k, "seed": self._seed,
+                    "node": self.get_fully_qualified_name()})
+            except RecordingError as exc:
+                self._recording_failed(str(exc))
         response.success = True
         response.message = (f"reset with seed {self._seed}: simulated time restarts at 0 from "
                             f"sample k = {k} (stamps continue)")

@@ -189,3 +189,19 @@ def test_wild_stamp_does_not_allocate_a_huge_grid():
     # a pause of 3 s in 10 s is still resampled (the grid stays within 4 x the samples)
     keep = (t < 4) | (t > 7)
     assert signal_stats(t[keep][:-1], x[keep][:-1]).frequency_hz == pytest.approx(4.0, rel=0.01)
+
+
+def test_reset_cuts_a_segment():
+    t = grid(30.0)
+    x = -6e-8 + 1.4e-8 * np.sin(2 * np.pi * 7 * t)
+    rec = recording_from_arrays(t, {"x_c": x}, params=P, resets=[10.0, 20.0],
+                                changes=[(20.0, {"N_c": 6.0}), (25.0, {"N_c": 6.0})])
+    segs = analyze(rec, predict_=False, limit_cycle=False).to_json()["segments"]
+    assert [(s["start"], s["reset"], s["changed"]) for s in segs] == [
+        (0.0, False, {}), (10.0, True, {}), (20.0, True, {"N_c": 6.0})]
+    assert segs[1]["parameters"] == segs[0]["parameters"]
+    assert segs[1]["analysed_from"] > 10.0  # its own transient
+    # a reset at the start amends the first segment
+    rec0 = recording_from_arrays(t, {"x_c": x}, params=P, resets=[0.0])
+    (seg,) = analyze(rec0, predict_=False, limit_cycle=False).to_json()["segments"]
+    assert seg["reset"] is True

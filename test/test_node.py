@@ -306,6 +306,20 @@ def test_live_parameters_refusals_services(probe, start_node, tmp_path):
     ref = offline.advance_samples(int(after.sum()))
     np.testing.assert_array_equal(bag["traction"].values[after], ref.traction)
     np.testing.assert_array_equal(bag["n_c"].values[after], ref.n_c)
+    # the reset is in the recording (an mc_ros.reset metadata record) and cuts the analysis
+    (reset,) = bag.resets
+    assert (reset.k, reset.seed, reset.node) == (k_reset, 123, "/sim_node")
+    assert reset.log_time_ns == bag["traction"].log_time_ns[after][0]
+    from mc_ros.analysis import analyze, load_recording
+
+    rec = load_recording(one_bag(tmp_path))
+    assert rec.resets == [pytest.approx((reset.log_time_ns - rec.origin_ns) / 1e9)]
+    segs = analyze(rec, predict_=False).to_json()["segments"]
+    assert [s["reset"] for s in segs].count(True) == 1
+    from rosbags.highlevel import AnyReader  # an independent reader still reads the file
+
+    with AnyReader([one_bag(tmp_path)]) as reader:
+        assert sum(1 for _ in reader.messages()) == bag.message_count
     clock = bag["/clock"]
     np.testing.assert_array_equal(clock.values, clock.log_time_ns)  # the simulated time
     assert set(clock.values.tolist()) <= set(bag["traction"].log_time_ns.tolist())

@@ -156,26 +156,34 @@ def expected_classes(pred: dict) -> list[str]:
 # -- segmentation and transient ------------------------------------------------------------------
 
 def segment_bounds(rec: Recording) -> list[dict]:
-    """``[{"start", "end", "parameters", "changed"}]``: cut at every effective model-parameter
-    change (same value again: no cut; several changes at one time: one cut)."""
+    """``[{"start", "end", "parameters", "changed", "reset"}]``: cut at every effective
+    model-parameter change (same value again: no cut; several changes at one time: one cut)
+    and at every ``~/reset`` (the simulation restarts from its initial state)."""
     end = rec.duration
     current = dict(rec.start_parameters)
-    segs = [{"start": 0.0, "end": end, "parameters": dict(current), "changed": {}}]
+    segs = [{"start": 0.0, "end": end, "parameters": dict(current), "changed": {},
+             "reset": False}]
     first_t = min((float(s.t[0]) for s in rec.signals.values() if len(s)), default=0.0)
-    for ch in sorted(rec.changes, key=lambda c: c.t):
-        if current.get(ch.name) == ch.value:
+    events = [(ch.t, 1, ch) for ch in rec.changes] + [(float(t), 0, None) for t in rec.resets]
+    for t, _, ch in sorted(events, key=lambda e: (e[0], e[1])):
+        if ch is not None and current.get(ch.name) == ch.value:
             continue
-        current[ch.name] = ch.value
+        if ch is not None:
+            current[ch.name] = ch.value
         last = segs[-1]
-        if ch.t <= max(last["start"], first_t) or ch.t <= last["start"] + 1e-9:
+        if t <= max(last["start"], first_t) or t <= last["start"] + 1e-9:
             last["parameters"] = dict(current)
-            last["changed"][ch.name] = ch.value
+            if ch is None:
+                last["reset"] = True
+            else:
+                last["changed"][ch.name] = ch.value
             continue
-        if ch.t > end:
+        if t > end:
             continue  # after the last sample: nothing to analyse
-        last["end"] = ch.t
-        segs.append({"start": ch.t, "end": end, "parameters": dict(current),
-                     "changed": {ch.name: ch.value}})
+        last["end"] = t
+        segs.append({"start": t, "end": end, "parameters": dict(current),
+                     "changed": {} if ch is None else {ch.name: ch.value},
+                     "reset": ch is None})
     return segs
 
 
@@ -309,6 +317,7 @@ class Segment:
     agrees: bool | None
     agreement: dict
     data: dict[str, np.ndarray] = field(default_factory=dict, repr=False)  #: analysed arrays
+    reset: bool = False  #: the segment starts at a ~/reset of the simulation
 
     def to_json(self) -> dict:
         signals = {r: self.stats[r].public() if r in self.stats else None for r in ROLES}
@@ -323,6 +332,7 @@ class Segment:
             "end": self.end,
             "parameters": dict(self.parameters),
             "changed": dict(self.changed),
+            "reset": self.reset,
             "transient_s": self.transient_s,
             "analysed_from": self.analysed_from,
             "samples": self.samples,
@@ -498,6 +508,6 @@ def _segments(rec: Recording, bounds: list[dict], rule: Rule, predict_: bool,
                       parameters=b["parameters"], changed=b["changed"], transient_s=tr,
                       analysed_from=t_from, samples=n, observed_class=cls, stats=stats,
                       evidence=ev, predicted=pred, agrees=agrees, agreement=agreement,
-                      data=sel)
+                      data=sel, reset=bool(b.get("reset")))
         segments.append(seg)
     return segments

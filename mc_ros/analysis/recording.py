@@ -84,6 +84,7 @@ class Recording:
     missing_roles: list[str] = field(default_factory=list)
     unknown_topics: list[str] = field(default_factory=list)
     ignored_changes: list[str] = field(default_factory=list)  #: why some events do not cut
+    resets: list[float] = field(default_factory=list)  #: sim_node ~/reset times [s], sorted
     truncated: bool = False
     recovery: str = ""
     bytes_lost: int = 0
@@ -278,15 +279,24 @@ def load_recording(path: str | Path, *, topics: Mapping[str, str] | None = None,
                         f"{min(ends) if ends else 0.0:.3f} s){lost}")
     # -- parameter changes ---------------------------------------------------------------------
     changes, ignored = _changes(bag, origin, node or meta.get("node"), used.get("x_c"))
+    resets = _resets(bag, origin, node)
     return Recording(
         signals=signals, start_parameters=start, parameter_source=source, changes=changes,
         path=str(bag.path), origin_ns=origin, model=meta.get("model") if isinstance(
             meta.get("model"), str) else None,
         seed=meta.get("seed") if isinstance(meta.get("seed"), int) else None,
         sample_period=_number(meta.get("sample_period")), topics=used, missing_roles=missing,
-        unknown_topics=unknown, ignored_changes=ignored, truncated=bag.truncated,
+        unknown_topics=unknown, ignored_changes=ignored, resets=resets,
+        truncated=bag.truncated,
         recovery=str(bag.recovery), bytes_lost=int(bag.recovery.bytes_lost),
         messages=int(bag.message_count), warnings=warnings)
+
+
+def _resets(bag, origin: int, node: str | None) -> list[float]:
+    """Times [s] of the recorded ``~/reset`` calls (of ``node`` only, when given)."""
+    want = None if not node else {node, "/" + node.lstrip("/")}
+    return sorted((r.log_time_ns - origin) / 1e9 for r in getattr(bag, "resets", ())
+                  if want is None or not r.node or r.node in want)
 
 
 def _changes(bag, origin: int, node: str | None,
@@ -340,10 +350,10 @@ def _changes(bag, origin: int, node: str | None,
 def recording_from_arrays(t: np.ndarray, signals: Mapping[str, np.ndarray], *,
                           params: Params | Mapping[str, float] | None = None,
                           changes: Iterable[tuple[float, Mapping[str, float]]] = (),
-                          model: str | None = None) -> Recording:
+                          model: str | None = None, resets: Iterable[float] = ()) -> Recording:
     """A :class:`Recording` from arrays (for notebooks): ``t`` [s], ``signals`` role ->
-    values (at least ``x_c``), start ``params`` (default the defaults) and ``changes``
-    ``[(t_s, {name: value})]``."""
+    values (at least ``x_c``), start ``params`` (default the defaults), ``changes``
+    ``[(t_s, {name: value})]`` and ``resets`` (times [s] at which the simulation restarted)."""
     t = np.asarray(t, dtype=float)
     sig = {}
     for role, v in signals.items():
@@ -372,4 +382,5 @@ def recording_from_arrays(t: np.ndarray, signals: Mapping[str, np.ndarray], *,
     return Recording(signals=sig, start_parameters=start,
                      parameter_source="arrays" if params is not None else "defaults",
                      changes=sorted(ch, key=lambda c: c.t), model=model,
+                     resets=sorted(float(r) for r in resets),
                      missing_roles=missing, topics={r: r for r in sig})

@@ -277,7 +277,8 @@ def _markdown(a: Analysis, figs: dict, diagrams: list[str], timeseries: str) -> 
         x = seg.stats.get("x_c")
         pred = seg.predicted or {}
         lc = pred.get("limit_cycle") or {}
-        changed = ", ".join(f"{k}={v:g}" for k, v in seg.changed.items()) or "start"
+        changed = ", ".join((["reset"] if seg.reset else [])
+                            + [f"{k}={v:g}" for k, v in seg.changed.items()]) or "start"
         lines.append(
             f"| {seg.index} | {seg.start:.3f}–{seg.end:.3f} | {changed} | "
             f"{seg.observed_class or '–'} | {_fmt(x.frequency_hz if x else None)} | "

@@ -13,15 +13,15 @@ See docs/recording.md for the layout and the API.
 
 from . import cdr
 from .msgdefs import message_definition, qos_profile_dict, qos_profiles_yaml, type_description_hash
-from .reader import Bag, ParameterChange, Recovery, TopicData, read_bag
+from .reader import Bag, ParameterChange, Recovery, Reset, TopicData, read_bag
 from .samples import (
     FLOAT64_TOPICS, SAMPLE_TOPICS, TRACTION_TOPIC, sample_stamps, stream_qos, write_samples,
 )
-from .writer import BagError, BagWriter, RecordingError, mc_ros_metadata
+from .writer import RESET_METADATA, BagError, BagWriter, RecordingError, mc_ros_metadata
 
 __all__ = [
     "BagWriter", "BagError", "RecordingError", "mc_ros_metadata", "read_bag", "Bag",
-    "TopicData", "ParameterChange", "Recovery", "cdr", "message_definition",
+    "TopicData", "ParameterChange", "Recovery", "Reset", "RESET_METADATA", "cdr", "message_definition",
     "type_description_hash", "qos_profile_dict", "qos_profiles_yaml", "write_samples",
     "sample_stamps", "stream_qos", "SAMPLE_TOPICS", "FLOAT64_TOPICS", "TRACTION_TOPIC",
 ]

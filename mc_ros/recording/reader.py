@@ -29,9 +29,9 @@ import numpy as np
 import yaml
 
 from . import cdr
-from .writer import MC_ROS_METADATA, BagError
+from .writer import MC_ROS_METADATA, RESET_METADATA, BagError
 
-__all__ = ["read_bag", "Bag", "TopicData", "ParameterChange", "Recovery", "BagError",
+__all__ = ["read_bag", "Bag", "TopicData", "ParameterChange", "Recovery", "Reset", "BagError",
            "resolve_bag_path"]
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -123,6 +123,17 @@ class TopicData:
 
 
 @dataclass
+class Reset:
+    """One ``~/reset`` of sim_node (an ``mc_ros.reset`` metadata record): the simulation
+    restarted at t = 0 from the sample stamped ``log_time_ns`` (sample index ``k``)."""
+
+    log_time_ns: int
+    k: int | None = None
+    seed: int | None = None
+    node: str = ""
+
+
+@dataclass
 class Bag:
     """A read bag. ``bag["/x_c"]`` or ``bag.topic("x_c")`` gives a :class:`TopicData`."""
 
@@ -138,6 +149,7 @@ class Bag:
     profile: str = ""
     library: str = ""
     warnings: list[str] = field(default_factory=list)
+    resets: list[Reset] = field(default_factory=list)  #: sim_node ``~/reset`` calls, in order
 
     @property
     def truncated(self) -> bool:
@@ -319,6 +331,7 @@ class _Scan:
         self.times: dict[int, list[int]] = {}
         self.datas: dict[int, list[bytes]] = {}
         self.metadata: dict[str, dict[str, str]] = {}
+        self.resets: list[dict[str, str]] = []  # every mc_ros.reset record, file order
         self.profile = ""
         self.library = ""
         self.messages = 0
@@ -398,7 +411,10 @@ class _Scan:
                 try:
                     name, p = _string(buf, body)
                     md, p = _map(buf, p)
-                    self.metadata[name] = md
+                    if name == RESET_METADATA:
+                        self.resets.append(md)
+                    else:
+                        self.metadata[name] = md
                 except (ValueError, struct.error, UnicodeDecodeError) as exc:
                     return pos, False, f"bad metadata record at byte {pos}: {exc}"
             elif op == _OP_HEADER and top:
@@ -577,6 +593,14 @@ def read_bag(path: str | Path, topics: list[str] | None = None, *,
             if td.msgtype in (cdr.FLOAT64, cdr.WRENCH_STAMPED, cdr.CLOCK):
                 td._datas = None
     changes.sort(key=lambda c: c.log_time_ns)
+    resets = []
+    for md in (md for sc in scans for md in sc.resets):
+        r = _reset(md)
+        if r is None:
+            warnings.append(f"{RESET_METADATA} record without a valid log_time_ns ignored: {md}")
+        else:
+            resets.append(r)
+    resets.sort(key=lambda r: r.log_time_ns)
     recovery = Recovery(file_size=total, bytes_read=read, complete=complete,
                         messages=n_messages, reason="; ".join(reasons),
                         last_log_time_ns=last_time, data_end=data_end, bytes_skipped=skipped)
@@ -585,6 +609,18 @@ def read_bag(path: str | Path, topics: list[str] | None = None, *,
     return Bag(path=bag_path, mcap_path=files[0], topics=out_topics, parameter_changes=changes,
                mc_ros=mc_ros, metadata=metadata, rosbag2_metadata=meta_yaml,
                recovery=recovery, origin_ns=origin, profile=scans[0].profile,
-               library=scans[0].library, warnings=warnings)
+               library=scans[0].library, warnings=warnings, resets=resets)
+
+
+def _reset(md: dict[str, str]) -> Reset | None:
+    def integer(key):
+        v = _json_or_str(md.get(key, ""))
+        return v if isinstance(v, int) and not isinstance(v, bool) else None
+
+    t = integer("log_time_ns")
+    if t is None:
+        return None
+    seed = integer("seed")
+    return Reset(log_time_ns=t, k=integer("k"), seed=seed, node=str(md.get("node", "")))
 
 

@@ -31,12 +31,16 @@ from .msgdefs import (
     qos_profiles_yaml, type_description_hash,
 )
 
-__all__ = ["BagWriter", "BagError", "RecordingError", "mc_ros_metadata", "ROSBAG2_VERSION"]
+__all__ = ["BagWriter", "BagError", "RecordingError", "mc_ros_metadata", "ROSBAG2_VERSION",
+           "MC_ROS_METADATA", "RESET_METADATA"]
 
 #: rosbag2 metadata version written (Jazzy).
 ROSBAG2_VERSION = 9
 #: Name of the MCAP metadata record holding mc_ros's parameters at the start.
 MC_ROS_METADATA = "mc_ros"
+#: Name of the MCAP metadata records sim_node writes at each ``~/reset`` (keys ``log_time_ns``:
+#: stamp of the first sample after the reset, ``k``: its sample index, ``seed``, ``node``).
+RESET_METADATA = "mc_ros.reset"
 #: Version of the mc_ros metadata record layout.
 MC_ROS_FORMAT = "mc_ros.recording/1"
 
