@@ -20,15 +20,7 @@ def both():
     with AnyReader([FIXTURE]) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
         for c, t, raw in reader.messages():
-            if c.topic == "/parameter_events":
-                # rosbags refuses this one (the node records rclpy's serialize_message output,
-                # 8 bytes longer than the CDR); rclpy decodes it
-                from rcl_interfaces.msg import ParameterEvent
-                from rclpy.serialization import deserialize_message
-
-                msg = deserialize_message(bytes(raw), ParameterEvent)
-            else:
-                msg = reader.deserialize(raw, c.msgtype)
+            msg = reader.deserialize(raw, c.msgtype)  # every topic, /parameter_events too
             ref.setdefault(c.topic, []).append((t, raw, msg))
     return ours, ref, types
 
@@ -64,6 +56,10 @@ def test_parameter_event_and_metadata_record(both):
     (ch,) = ours.parameter_changes
     assert (ch.log_time_ns, ch.node, ch.kind) == (t, ev.node, "changed")
     (p,) = ev.changed_parameters
-    assert (ch.name, ch.value) == (p.name, p.value.double_value) == ("v_u", 2 * 1.23475e-06)
+    # make_fixture.py doubles v_u of sim_node's default (the stochastic_cycles preset)
+    from mc_ros.params import load_params
+
+    v_u = load_params("stochastic_cycles")[0].v_u
+    assert (ch.name, ch.value) == (p.name, p.value.double_value) == ("v_u", 2 * v_u)
     assert ours.mc_ros["node"] == "/sim_node" and ours.mc_ros["model"] == "stochastic"
-    assert ours.parameters["v_u"] == 1.23475e-06
+    assert ours.parameters["v_u"] == v_u

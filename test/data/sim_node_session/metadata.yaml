@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 5125000000
+    nanoseconds: 5055000000
   starting_time:
-    nanoseconds_since_epoch: 1797145433294495833
-  message_count: 6162
+    nanoseconds_since_epoch: 1797154970504068763
+  message_count: 6078
   topics_with_message_count:
     - topic_metadata:
         name: /n_m
@@ -28,7 +28,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 1026
+      message_count: 1012
     - topic_metadata:
         name: /n_c
         type: std_msgs/msg/Float64
@@ -50,7 +50,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 1026
+      message_count: 1012
     - topic_metadata:
         name: /x_c
         type: std_msgs/msg/Float64
@@ -72,7 +72,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 1026
+      message_count: 1012
     - topic_metadata:
         name: /y
         type: std_msgs/msg/Float64
@@ -94,7 +94,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 1026
+      message_count: 1012
     - topic_metadata:
         name: /substrate_displacement
         type: std_msgs/msg/Float64
@@ -116,7 +116,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-      message_count: 1026
+      message_count: 1012
     - topic_metadata:
         name: /traction
         type: geometry_msgs/msg/WrenchStamped
@@ -138,7 +138,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
-      message_count: 1026
+      message_count: 1012
     - topic_metadata:
         name: /parameter_events
         type: rcl_interfaces/msg/ParameterEvent
@@ -186,13 +186,13 @@ rosbag2_bagfile_information:
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
-    - sim_node_2026_12_13-07_03_53_0.mcap
+    - sim_node_2026_12_13-09_42_50_0.mcap
   files:
-    - path: sim_node_2026_12_13-07_03_53_0.mcap
+    - path: sim_node_2026_12_13-09_42_50_0.mcap
       starting_time:
-        nanoseconds_since_epoch: 1797145433294495833
+        nanoseconds_since_epoch: 1797154970504068763
       duration:
-        nanoseconds: 5125000000
-      message_count: 6162
+        nanoseconds: 5055000000
+      message_count: 6078
   custom_data: ~
   ros_distro: jazzy
