@@ -205,3 +205,43 @@ def test_reset_cuts_a_segment():
     rec0 = recording_from_arrays(t, {"x_c": x}, params=P, resets=[0.0])
     (seg,) = analyze(rec0, predict_=False, limit_cycle=False).to_json()["segments"]
     assert seg["reset"] is True
+
+
+def _red_noise(n, tau, rng, fs=200.0):
+    a = np.exp(-1.0 / (fs * tau))
+    e = rng.standard_normal(n) * np.sqrt(1.0 - a * a)
+    x = np.empty(n)
+    x[0] = rng.standard_normal()
+    for i in range(1, n):
+        x[i] = a * x[i - 1] + e[i]
+    return x
+
+
+def test_few_noisy_cycles_are_not_called_sustained():
+    """Red noise over 10 s: the cycle-dependent coherence requirement (Rule.coherence_cycles)
+    removes false 'sustained' calls the plain 0.4 threshold makes, and keeps a real one."""
+    from mc_ros.analysis import Rule
+
+    rng = np.random.default_rng(2024)
+    t = grid(10.0)
+    base, now = Rule(coherence_cycles=0.0), Rule()
+    calls = {"base": 0, "now": 0}
+    for _ in range(60):
+        rec = recording_from_arrays(t, {"x_c": -6e-8 + 1e-8 * _red_noise(t.size, 0.2, rng)},
+                                    params=P)
+        c_base = analyze(rec, rule=base, predict_=False).segments[0]
+        c_now = analyze(rec, rule=now, predict_=False).segments[0]
+        calls["base"] += c_base.observed_class == "sustained_oscillation"
+        calls["now"] += c_now.observed_class == "sustained_oscillation"
+        if c_now.observed_class == "sustained_oscillation":
+            assert c_base.observed_class == "sustained_oscillation"  # only ever stricter
+        if c_base.observed_class == "sustained_oscillation" != c_now.observed_class:
+            assert c_now.observed_class == "noisy_steady"
+            assert "too few to tell" in c_now.evidence["reason"]
+            cyc = c_now.evidence["cycles"]
+            assert c_now.evidence["coherence_needed"] == pytest.approx(3.5 / math.sqrt(cyc))
+    assert calls["now"] < calls["base"], calls
+    # a real 7 Hz oscillation at SNR 1 in the same length is still found
+    x = np.sqrt(2.0) * np.sin(2 * np.pi * 7 * t) + _red_noise(t.size, 0.02, rng)
+    rec = recording_from_arrays(t, {"x_c": -6e-8 + 1e-8 * x}, params=P)
+    assert analyze(rec, predict_=False).segments[0].observed_class == "sustained_oscillation"

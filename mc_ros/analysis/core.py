@@ -41,6 +41,10 @@ class Rule:
     decay_ratio: float = 0.75
     #: sustained: coherence (band-passed autocorrelation envelope at 5 periods) >= this
     min_coherence: float = 0.4
+    #: ... and, for a noisy signal, >= this / sqrt(cycles): the coherence of pure noise
+    #: measured over few cycles scatters up to ~4 / sqrt(cycles) (docs/analysis.md); below
+    #: 13 cycles no noisy oscillation is called sustained (0: no such requirement)
+    coherence_cycles: float = 3.5
     #: runaway: the clutches carry < this fraction of the mean motor force (filament slides)
     runaway_force_ratio: float = 0.3
     #: runaway: |drift| * T > this many detrended standard deviations, |x_c| growing
@@ -277,10 +281,19 @@ def classify_signals(stats: dict[str, SignalStats], sel: dict[str, np.ndarray],
             ev["reason"] = f"cycle amplitude falls to {r:.2f} of its start within the segment"
             return "decaying_oscillation", ev
     # 5. coherent (sustained) or noise-driven and damped
-    if (x.coherence or 0.0) >= rule.min_coherence:
+    coh = x.coherence or 0.0
+    need = rule.min_coherence if x.clean else max(rule.min_coherence,
+                                                  rule.coherence_cycles / math.sqrt(n_cyc))
+    ev["coherence_needed"] = need
+    if coh >= need:
         ev["reason"] = (f"spectral peak at {x.frequency_hz:.3g} Hz, coherent over 5 periods "
-                        f"({x.coherence:.2f} >= {rule.min_coherence:g})")
+                        f"({coh:.2f} >= {need:.2g})")
         return "sustained_oscillation", ev
+    if coh >= rule.min_coherence:
+        ev["reason"] = (f"spectral peak at {x.frequency_hz:.3g} Hz, coherence {coh:.2f}, but "
+                        f"{n_cyc} noisy cycles are too few to tell a sustained oscillation from "
+                        f"noise (coherence {need:.2g} needed; a longer segment decides)")
+        return "noisy_steady", ev
     ev["reason"] = (f"spectral peak at {x.frequency_hz:.3g} Hz but the oscillation loses "
                     f"coherence within 5 periods ({_g(x.coherence)} < {rule.min_coherence:g}): "
                     "noise-driven, damped")
