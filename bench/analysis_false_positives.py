@@ -25,6 +25,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from mc_ros.analysis import Rule, analyze, recording_from_arrays  # noqa: E402
+from mc_ros import sim_stats  # noqa: E402
 from mc_ros.params import Params  # noqa: E402
 
 FS = 200.0  # [Hz]
@@ -32,14 +33,7 @@ SUSTAINED, DECAYING = "sustained_oscillation", "decaying_oscillation"
 
 
 def red_noise(n: int, tau: float, rng: np.random.Generator) -> np.ndarray:
-    """Unit-variance Ornstein-Uhlenbeck samples with correlation time ``tau`` [s]."""
-    a = np.exp(-1.0 / (FS * tau))
-    e = rng.standard_normal(n) * np.sqrt(1.0 - a * a)
-    x = np.empty(n)
-    x[0] = rng.standard_normal()
-    for i in range(1, n):
-        x[i] = a * x[i - 1] + e[i]
-    return x
+    return sim_stats.red_noise(n, tau, 1.0 / FS, rng)
 
 
 def classes(x: np.ndarray, rules: list[Rule]) -> list[str | None]:

@@ -298,12 +298,11 @@ def _recorded_hashes(meta: dict | None) -> dict[str, str]:
 def _bag_path(path: str | Path) -> tuple[Path, str | None]:
     """``x.mcap`` that does not exist but names a bag directory ``x`` (what ``mc_simulate
     --out x.mcap`` writes): that directory, with a note."""
-    p = Path(path)
-    if p.suffix == ".mcap" and not p.exists():
-        d = p.with_suffix("")
-        if d.is_dir() and ((d / "metadata.yaml").is_file() or any(d.glob("*.mcap"))):
-            return d, f"{p} does not exist; playing the bag directory {d}"
-    return p, None
+    from mc_ros.recording.reader import bag_directory_for
+
+    d = bag_directory_for(path)
+    return (d, f"{path} does not exist; playing the bag directory {d}") if d else (Path(path),
+                                                                                  None)
 
 
 def build_plan(path: str | Path, *, topics: Sequence[str] | None = None,

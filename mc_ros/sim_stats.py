@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["batch_mean_se", "cycle_frequency", "spectral_peak", "acf_time"]
+__all__ = ["batch_mean_se", "cycle_frequency", "spectral_peak", "acf_time", "red_noise"]
 
 
 def batch_mean_se(x, n_batches: int = 20) -> tuple[float, float]:
@@ -83,3 +83,16 @@ def acf_time(x, dt: float, max_lag: int | None = None) -> float:
     acf = np.fft.irfft(f * np.conj(f))[:max_lag] / (x.var() * n)
     zero = np.argmax(acf <= 0) if np.any(acf <= 0) else max_lag
     return float(dt * (0.5 + acf[1:zero].sum()))
+
+
+def red_noise(n: int, tau: float, dt: float, rng: np.random.Generator) -> np.ndarray:
+    """``n`` samples, ``dt`` [s] apart, of a stationary unit-variance Ornstein-Uhlenbeck process
+    with correlation time ``tau`` [s] (exact AR(1) update): the null model against which the
+    oscillation detectors of mc_ros.analysis are calibrated (docs/analysis.md)."""
+    a = np.exp(-dt / tau)
+    e = rng.standard_normal(n) * np.sqrt(1.0 - a * a)
+    x = np.empty(n)
+    x[0] = rng.standard_normal()
+    for i in range(1, n):
+        x[i] = a * x[i - 1] + e[i]
+    return x

@@ -207,14 +207,10 @@ def test_reset_cuts_a_segment():
     assert seg["reset"] is True
 
 
-def _red_noise(n, tau, rng, fs=200.0):
-    a = np.exp(-1.0 / (fs * tau))
-    e = rng.standard_normal(n) * np.sqrt(1.0 - a * a)
-    x = np.empty(n)
-    x[0] = rng.standard_normal()
-    for i in range(1, n):
-        x[i] = a * x[i - 1] + e[i]
-    return x
+def _red_noise(n, tau, rng):
+    from mc_ros.sim_stats import red_noise
+
+    return red_noise(n, tau, 1 / 200.0, rng)
 
 
 def test_few_noisy_cycles_are_not_called_sustained():

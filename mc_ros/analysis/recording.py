@@ -181,12 +181,11 @@ def _resolve_role(bag, role: str, remap: Mapping[str, str], meta_topics: Mapping
 def resolve_bag_path(path: str | Path) -> tuple[Path, str | None]:
     """(path to read, note): ``x.mcap`` that does not exist but names a bag directory ``x``
     (what ``mc_simulate --out x.mcap`` writes) reads that directory."""
-    p = Path(path)
-    if p.suffix == ".mcap" and not p.exists():
-        d = p.with_suffix("")
-        if d.is_dir() and ((d / "metadata.yaml").is_file() or any(d.glob("*.mcap"))):
-            return d, f"{p} does not exist; reading the bag directory {d}"
-    return p, None
+    from mc_ros.recording.reader import bag_directory_for
+
+    d = bag_directory_for(path)
+    return (d, f"{path} does not exist; reading the bag directory {d}") if d else (Path(path),
+                                                                                  None)
 
 
 def load_recording(path: str | Path, *, topics: Mapping[str, str] | None = None,

@@ -32,7 +32,7 @@ from . import cdr
 from .writer import MC_ROS_METADATA, RESET_METADATA, BagError
 
 __all__ = ["read_bag", "Bag", "TopicData", "ParameterChange", "Recovery", "Reset", "BagError",
-           "resolve_bag_path"]
+           "resolve_bag_path", "bag_directory_for"]
 
 MAGIC = b"\x89MCAP0\r\n"
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
@@ -233,6 +233,17 @@ class Bag:
 
 
 # -- locating the file ---------------------------------------------------------------------
+
+def bag_directory_for(path: str | Path) -> Path | None:
+    """The bag directory ``x`` when ``path`` is an ``x.mcap`` that does not exist but ``x`` is a
+    bag directory (what ``mc_simulate --out x.mcap`` writes); else None."""
+    p = Path(path)
+    if p.suffix == ".mcap" and not p.exists():
+        d = p.with_suffix("")
+        if d.is_dir() and ((d / "metadata.yaml").is_file() or any(d.glob("*.mcap"))):
+            return d
+    return None
+
 
 def resolve_bag_path(path: str | Path) -> tuple[Path, list[Path], dict | None, list[str]]:
     """(bag path, mcap files, metadata.yaml content or None, warnings) for a dir or file."""
