@@ -39,6 +39,8 @@ from typing import Any, Sequence
 import numpy as np
 import yaml
 
+from mc_ros.cli_types import count, non_negative, positive
+
 __all__ = ["main", "build_plan", "Plan", "Track", "resolve_qos", "parse_remaps", "ReplayError"]
 
 PROG = "mc_replay"
@@ -792,36 +794,6 @@ class Player:
 # =============================================================================================
 # command line
 # =============================================================================================
-def _positive(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (x > 0 and math.isfinite(x)):
-        raise argparse.ArgumentTypeError(f"{text!r}: must be a positive number")
-    return x
-
-
-def _non_negative(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (x >= 0 and math.isfinite(x)):
-        raise argparse.ArgumentTypeError(f"{text!r}: must be >= 0")
-    return x
-
-
-def _count(text: str) -> int:
-    try:
-        x = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if x < 0:
-        raise argparse.ArgumentTypeError(f"{text!r}: must be >= 0")
-    return x
-
-
 def make_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog=PROG,
@@ -832,10 +804,10 @@ def make_parser() -> argparse.ArgumentParser:
                "Put PATH first when using --topics or --remap with several values. "
                "Exit status 2: bad arguments or nothing to play.")
     ap.add_argument("path", nargs="?", metavar="PATH", help="bag directory or .mcap file")
-    ap.add_argument("-r", "--rate", type=_positive, default=1.0,
+    ap.add_argument("-r", "--rate", type=positive(), default=1.0,
                     help="playback speed factor (any positive number; default 1)")
     ap.add_argument("-l", "--loop", action="store_true", help="play the bag over and over")
-    ap.add_argument("--start-offset", type=_non_negative, default=0.0, metavar="S",
+    ap.add_argument("--start-offset", type=non_negative(), default=0.0, metavar="S",
                     help="start S seconds (recorded time) after the first message")
     ap.add_argument("--topics", nargs="+", action="extend", metavar="TOPIC",
                     help="play only these topics (recorded names)")
@@ -844,15 +816,15 @@ def make_parser() -> argparse.ArgumentParser:
     ap.add_argument("--qos-profile-overrides-path", metavar="FILE",
                     help="YAML: topic -> {reliability, durability, history, depth, deadline, "
                          "lifespan}, as for ros2 bag play")
-    ap.add_argument("-d", "--delay", type=_non_negative, default=0.0, metavar="S",
+    ap.add_argument("-d", "--delay", type=non_negative(), default=0.0, metavar="S",
                     help="wait S seconds (wall time) before the first message")
-    ap.add_argument("--wait-for-subscribers", type=_count, default=0, metavar="N",
+    ap.add_argument("--wait-for-subscribers", type=count(), default=0, metavar="N",
                     help="before playing, wait until N subscriber nodes are on the played "
                          "topics and all their subscriptions are matched")
-    ap.add_argument("--clock", type=_positive, nargs="?", const=DEFAULT_CLOCK_HZ, default=None,
+    ap.add_argument("--clock", type=positive(), nargs="?", const=DEFAULT_CLOCK_HZ, default=None,
                     metavar="HZ", help="publish /clock with the recorded time at HZ "
                                        f"(default {DEFAULT_CLOCK_HZ:g}) of wall time")
-    ap.add_argument("--progress-period", type=_non_negative, default=None, metavar="S",
+    ap.add_argument("--progress-period", type=non_negative(), default=None, metavar="S",
                     help="progress line every S seconds (default 0.25 on a terminal, 5 "
                          "otherwise; 0: only the final line)")
     ap.add_argument("-q", "--quiet", action="store_true", help="do not list the topics")

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .cli_types import count, positive
 from .params import PARAM_SPECS, ParameterError, Params, load_params
 from .progress import Progress
 from .simulator import (DEFAULT_MAX_STEP, DEFAULT_SAMPLE_PERIOD, SAMPLE_FIELDS, Samples,
@@ -158,28 +159,6 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def _positive(name):
-    def conv(text):
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} {text!r} is not a number") from None
-        if not (math.isfinite(v) and v > 0):
-            raise argparse.ArgumentTypeError(f"{name} must be a positive number, got {text!r}")
-        return v
-    return conv
-
-
-def _seed(text):
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"seed {text!r} is not an integer") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"seed must be >= 0, got {v}")
-    return v
-
-
 def build_parser() -> argparse.ArgumentParser:
     units = ", ".join(f"{s.name} [{s.unit}]" for s in PARAM_SPECS.values())
     ap = _Parser(
@@ -196,15 +175,15 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--params-file", metavar="PATH|PRESET",
                     help="ROS 2 parameter YAML file or preset name from config/ "
                          "(e.g. stochastic_cycles)")
-    ap.add_argument("--duration", type=_positive("duration"), default=10.0, metavar="S",
+    ap.add_argument("--duration", type=positive("duration"), default=10.0, metavar="S",
                     help="simulated time [s] (default 10)")
-    ap.add_argument("--sample-period", type=_positive("sample period"), default=None,
+    ap.add_argument("--sample-period", type=positive("sample period"), default=None,
                     metavar="S", help=f"time between samples [s] (default "
                                       f"{DEFAULT_SAMPLE_PERIOD}, i.e. 200 Hz)")
-    ap.add_argument("--seed", type=_seed, default=None, help="random seed (default 0)")
+    ap.add_argument("--seed", type=count("seed"), default=None, help="random seed (default 0)")
     ap.add_argument("--model", choices=("stochastic", "meanfield"), default=None,
                     help="stochastic per-molecule kernel (default) or mean-field ODE")
-    ap.add_argument("--max-step", type=_positive("max step"), default=DEFAULT_MAX_STEP,
+    ap.add_argument("--max-step", type=positive("max step"), default=DEFAULT_MAX_STEP,
                     metavar="S", help="stochastic accuracy setting: longest time the rates are "
                                       f"held constant [s] (default {DEFAULT_MAX_STEP:g})")
     ap.add_argument("--law", choices=("linear", "piecewise"), default=None,
