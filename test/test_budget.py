@@ -112,3 +112,18 @@ def test_bad_budget_is_refused(bad):
     with pytest.raises(ParameterError, match="budget_s"):
         sim.advance_samples(3, budget_s=bad)
     assert sim.t == 0.0
+
+
+def test_state_snapshot_mid_sample_continues_bit_for_bit():
+    import pickle
+
+    sim = StochasticSimulator(P.replace(N_m=200, N_c=40), seed=9)
+    while True:  # stop somewhere inside a sample
+        sim.advance_samples(5, budget_s=2e-5)
+        off_grid = sim.t / sim.sample_period
+        if abs(off_grid - round(off_grid)) > 1e-9:
+            break
+    twin = StochasticSimulator(P, seed=0)
+    twin.set_state(pickle.loads(pickle.dumps(sim.get_state())))
+    assert twin.t == sim.t
+    _same(twin.advance_samples(50), sim.advance_samples(50))
