@@ -254,7 +254,7 @@ class Plan:
     tracks: list[Track]
     log_times: np.ndarray  #: int64 [ns], non-decreasing
     track_of: np.ndarray  #: int32 index into tracks, per message
-    datas: list[bytes]
+    datas: Sequence[bytes]  #: message bytes in play order (LazyDatas: read from the file)
     t_start_ns: int  #: recorded time the schedule counts from (first message + offset)
     t_end_ns: int  #: last log time
     loop_gap_ns: int  #: recorded time between the last message and the next loop's first
@@ -313,9 +313,10 @@ def build_plan(path: str | Path, *, topics: Sequence[str] | None = None,
                exclude: Sequence[str] = (), import_types: bool = True) -> Plan:
     """Read the bag and work out what to publish (raises :class:`ReplayError` / BagError)."""
     from mc_ros.recording import read_bag
+    from mc_ros.recording.reader import LazyDatas
 
     path, note = _bag_path(path)
-    bag = read_bag(path, keep_raw=True)
+    bag = read_bag(path, lazy_raw=True)  # message bytes stay in the file until published
     remaps = dict(remaps or {})
     overrides = dict(qos_overrides or {})
     warnings = ([note] if note else []) + list(bag.warnings)
@@ -379,7 +380,7 @@ def build_plan(path: str | Path, *, topics: Sequence[str] | None = None,
         qos = resolve_qos(parse_offered_qos(td.offered_qos_profiles),
                           overrides.get(out, overrides.get(n)))
         idx = np.flatnonzero(keep)
-        sel_datas = datas if len(idx) == len(datas) else [datas[i] for i in idx]
+        sel_datas = datas if len(idx) == len(datas) else datas.take(idx)
         tracks.append(Track(name=n, out_name=out, msgtype=td.msgtype, qos=qos,
                             count=len(idx), msg_class=cls, recorded_hash=hashes.get(n, "")))
         per_track.append((times[idx], sel_datas))
@@ -399,13 +400,10 @@ def build_plan(path: str | Path, *, topics: Sequence[str] | None = None,
     times = np.concatenate([t for t, _ in per_track]).astype(np.int64, copy=False)
     which = np.concatenate([np.full(len(t), i, dtype=np.int32)
                             for i, (t, _) in enumerate(per_track)])
-    all_datas: list[bytes] = []
-    for _, d in per_track:
-        all_datas.extend(d)
     order = np.argsort(times, kind="stable")
     times = times[order]
     which = which[order]
-    datas_sorted = [all_datas[i] for i in order]
+    datas_sorted = LazyDatas.concat([d for _, d in per_track]).take(order)
     diffs = np.diff(times)
     pos = diffs[diffs > 0]
     gap = int(np.median(pos)) if len(pos) else 0

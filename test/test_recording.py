@@ -400,3 +400,50 @@ def test_damaged_chunk_is_skipped_and_reported(tmp_path):
         assert 2000 < len(v) < 3000
         assert set(v.tolist()) <= set(np.arange(3000.0).tolist())
         assert (v[0] == 0.0) != first
+
+
+def _same_lazy_and_eager(path):
+    eager, lazy = read_bag(path, keep_raw=True), read_bag(path, lazy_raw=True)
+    assert set(lazy.topics) == set(eager.topics) and lazy.warnings == eager.warnings
+    for name, td in eager.topics.items():
+        raw = lazy[name].raw
+        assert len(raw) == len(td.raw) and list(raw) == td.raw, name
+        if len(raw):
+            assert raw[len(raw) - 1] == td.raw[-1]
+            order = np.arange(len(raw))[::-1]
+            assert list(raw.take(order)) == [td.raw[i] for i in order]
+        np.testing.assert_array_equal(lazy[name].log_time_ns, td.log_time_ns)
+    assert lazy.parameter_changes == eager.parameter_changes
+    return eager
+
+
+def test_lazy_raw_reads_the_same_bytes(tmp_path, bag):
+    """read_bag(lazy_raw=True) (mc_replay's reader: bytes read from the file when needed) gives
+    every message's bytes as the eager reader does: our bag, a chunked bag cut short, a bag with
+    a damaged chunk, an unchunked MCAP (records outside chunks), the committed sim_node one."""
+    _same_lazy_and_eager(bag[0])
+    _same_lazy_and_eager(Path(__file__).parent / "data" / "sim_node_session")
+    crashed = _crashed_copy(tmp_path, 1000, 300)
+    assert len(_same_lazy_and_eager(crashed)["x_c"]) == 1000
+    path = tmp_path / "b"
+    with BagWriter(path, flush_interval=3600, chunk_size=4000) as w:
+        w.add_topic("/x_c", cdr.FLOAT64)
+        w.write_many("/x_c", cdr.float64_batch(np.arange(3000.0)),
+                     stamp_function(0, 200.0)(1, 3000))
+    data = bytearray((path / "b_0.mcap").read_bytes())
+    data[len(data) // 2:len(data) // 2 + 64] = b"\xff" * 64
+    (tmp_path / "bad.mcap").write_bytes(bytes(data))
+    assert 2000 < len(_same_lazy_and_eager(tmp_path / "bad.mcap")["x_c"]) < 3000
+    from mcap.writer import Writer
+
+    flat = tmp_path / "flat.mcap"
+    with open(flat, "wb") as f:
+        w = Writer(f, use_chunking=False)
+        w.start(profile="ros2")
+        sid = w.register_schema("std_msgs/msg/Float64", "ros2msg", b"float64 data")
+        cid = w.register_channel("/x_c", "cdr", sid)
+        for i in range(50):
+            w.add_message(cid, log_time=i * 5_000_000, data=cdr.float64(float(i)),
+                          publish_time=i * 5_000_000)
+        w.finish()
+    assert len(_same_lazy_and_eager(flat)["x_c"]) == 50

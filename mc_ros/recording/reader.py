@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import struct
+from array import array
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,7 +33,7 @@ from . import cdr
 from .writer import MC_ROS_METADATA, RESET_METADATA, BagError
 
 __all__ = ["read_bag", "Bag", "TopicData", "ParameterChange", "Recovery", "Reset", "BagError",
-           "resolve_bag_path", "bag_directory_for"]
+           "resolve_bag_path", "bag_directory_for", "LazyDatas"]
 
 MAGIC = b"\x89MCAP0\r\n"
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
@@ -335,11 +336,96 @@ def _decompress(compression: str, data, size: int, crc: int = 0) -> bytes:
     return out
 
 
-class _Scan:
+class _ChunkStore:
+    """Where each message's bytes are in the files, for ``read_bag(..., lazy_raw=True)``: chunk
+    locations plus (chunk, offset, length) per message; bytes are read back on demand through a
+    small cache of decompressed chunks (a player walks the chunks nearly in order)."""
+
+    CACHE_CHUNKS = 16
+
     def __init__(self):
+        self.chunks: list[tuple[Path, int, int, str, int, int]] = []  # file, at, len, comp, size, crc
+        self.files: list[Path] = []
+        self.loc_chunk = array("q")  # chunk index, or -1 - file index (record not in a chunk)
+        self.loc_off = array("q")
+        self.loc_len = array("q")
+        self._cache: dict[int, bytes] = {}
+        self._last, self._last_data = -1, b""
+
+    def add(self, chunk: int, off: int, length: int) -> int:
+        self.loc_chunk.append(chunk)
+        self.loc_off.append(off)
+        self.loc_len.append(length)
+        return len(self.loc_len) - 1
+
+    def finish(self) -> None:
+        self.loc_chunk, self.loc_off, self.loc_len = (
+            np.frombuffer(a, dtype=np.int64) if len(a) else np.zeros(0, np.int64)
+            for a in (self.loc_chunk, self.loc_off, self.loc_len))
+
+    def _chunk(self, c: int) -> bytes:
+        data = self._cache.pop(c, None)
+        if data is None:
+            path, at, rlen, comp, size, crc = self.chunks[c]
+            with open(path, "rb") as f:
+                f.seek(at)
+                data = _decompress(comp, f.read(rlen), size, crc)
+            if len(self._cache) >= self.CACHE_CHUNKS:
+                self._cache.pop(next(iter(self._cache)))
+        self._cache[c] = data  # most recently used last
+        return data
+
+    def get(self, loc: int) -> bytes:
+        c, off, n = int(self.loc_chunk[loc]), int(self.loc_off[loc]), int(self.loc_len[loc])
+        if c < 0:
+            with open(self.files[-1 - c], "rb") as f:
+                f.seek(off)
+                return f.read(n)
+        if c != self._last:  # consecutive messages mostly share a chunk
+            self._last, self._last_data = c, self._chunk(c)
+        return self._last_data[off:off + n]
+
+
+class LazyDatas:
+    """A read-only sequence of message bytes read from the file when indexed (see
+    ``read_bag(..., lazy_raw=True)``): memory is ~24 bytes per message instead of the bytes."""
+
+    def __init__(self, store: _ChunkStore, locs: np.ndarray):
+        self._store = store
+        self._locs = np.asarray(locs, dtype=np.int64)
+
+    def __len__(self) -> int:
+        return int(self._locs.size)
+
+    def __getitem__(self, i: int) -> bytes:
+        return self._store.get(int(self._locs[i]))
+
+    def __iter__(self):
+        get = self._store.get
+        for loc in self._locs.tolist():
+            yield get(loc)
+
+    def take(self, idx) -> "LazyDatas":
+        """The messages at positions ``idx``, in that order."""
+        return LazyDatas(self._store, self._locs[np.asarray(idx, dtype=np.int64)])
+
+    @staticmethod
+    def concat(parts: "list[LazyDatas]") -> "LazyDatas":
+        stores = {id(p._store) for p in parts}
+        if len(stores) > 1:
+            raise ValueError("LazyDatas of different bags")
+        locs = np.concatenate([p._locs for p in parts]) if parts else np.zeros(0, np.int64)
+        return LazyDatas(parts[0]._store if parts else _ChunkStore(), locs)
+
+
+class _Scan:
+    def __init__(self, store: _ChunkStore | None = None, file_no: int = 0):
+        self.store = store  #: lazy mode: message locations instead of bytes
+        self.file_no = file_no
+        self._chunk_no = -1 - file_no  # where messages being parsed are (-1 - file: not chunked)
         self.schemas: dict[int, tuple[str, str, str]] = {}  # id -> name, encoding, text
         self.channels: dict[int, tuple[str, int, str, dict]] = {}  # id -> topic, schema, enc, md
-        self.times: dict[int, list[int]] = {}
+        self.times: dict[int, array] = {}  # int64 log times per channel
         self.datas: dict[int, list[bytes]] = {}
         self.metadata: dict[str, dict[str, str]] = {}
         self.resets: list[dict[str, str]] = []  # every mc_ros.reset record, file order
@@ -377,10 +463,13 @@ class _Scan:
                 cid, _seq, log_time, _pub = unpack_msg(buf, body)
                 lst = times.get(cid)
                 if lst is None:  # channel defined earlier, or later (summary), or lost
-                    lst = times[cid] = []
-                    datas[cid] = []
+                    lst = times[cid] = array("q")
+                    datas[cid] = [] if self.store is None else array("q")
                 lst.append(log_time)
-                datas[cid].append(bytes(buf[body + 22:stop]))
+                if self.store is None:
+                    datas[cid].append(bytes(buf[body + 22:stop]))
+                else:
+                    datas[cid].append(self.store.add(self._chunk_no, body + 22, stop - body - 22))
                 self.messages += 1
             elif op == _OP_CHUNK:
                 if not top:
@@ -400,7 +489,12 @@ class _Scan:
                     self.problems.append(f"bad chunk at byte {pos} skipped ({problem})")
                     self.skipped_bytes += stop - pos
                 else:
+                    if self.store is not None:
+                        self.store.chunks.append((self.store.files[self.file_no], p, rlen, comp,
+                                                  usize, crc))
+                        self._chunk_no = len(self.store.chunks) - 1
                     self.records(inner, 0, len(inner), top=False)
+                    self._chunk_no = -1 - self.file_no
             elif op == _OP_SCHEMA or op == _OP_CHANNEL:
                 try:
                     if op == _OP_SCHEMA:
@@ -485,13 +579,19 @@ def _iter_changes(msgs, times, origin) -> Iterator[ParameterChange]:
 
 
 def read_bag(path: str | Path, topics: list[str] | None = None, *,
-             keep_raw: bool = False) -> Bag:
+             keep_raw: bool = False, lazy_raw: bool = False) -> Bag:
     """Read a bag directory or a ``.mcap`` file into a :class:`Bag` (see module doc).
 
     ``topics``: restrict to these resolved names (parameter events are always read).
     ``keep_raw``: keep every message's CDR bytes in ``TopicData.raw``.
+    ``lazy_raw``: ``TopicData.raw`` is a :class:`LazyDatas` that reads each message's bytes from
+    the file when indexed (for long bags: ~24 bytes of memory per message), and the streamed
+    types are not decoded (``values`` None; parameter events are).
     """
     bag_path, files, meta_yaml, warnings = resolve_bag_path(path)
+    store = _ChunkStore() if lazy_raw else None
+    if store is not None:
+        store.files = list(files)
     scans: list[_Scan] = []
     total = read = skipped = 0
     complete = data_end = True
@@ -507,7 +607,7 @@ def read_bag(path: str | Path, topics: list[str] | None = None, *,
             if len(buf) < 8 and MAGIC.startswith(buf):
                 raise BagError(f"{str(f)!r} is truncated to {len(buf)} bytes: nothing to recover")
             raise BagError(f"{str(f)!r} is not an MCAP file (bad magic)")
-        scan = _Scan()
+        scan = _Scan(store, len(scans))
         pos, done, problem = scan.records(buf, 8, len(buf), top=True)
         buf_ends_with_magic = len(buf) >= 16 and buf[-8:] == MAGIC
         del buf
@@ -548,6 +648,8 @@ def read_bag(path: str | Path, topics: list[str] | None = None, *,
         firsts = [min(t) for s in scans for t in s.times.values() if t]
         origin = min(firsts) if firsts else 0
 
+    if store is not None:
+        store.finish()
     # gather per topic over files
     gathered: dict[str, list] = {}  # topic -> [type, schema text, encoding, md, times, datas]
     for s in scans:
@@ -557,26 +659,34 @@ def read_bag(path: str | Path, topics: list[str] | None = None, *,
                             "(damaged chunk) dropped")
         for cid, (topic, sid, enc, md) in s.channels.items():
             name, _senc, text = s.schemas.get(sid, ("", "", ""))
-            g = gathered.setdefault(topic, [name, text, enc, md, [], []])
-            g[4].extend(s.times.get(cid, []))
-            g[5].extend(s.datas.get(cid, []))
+            g = gathered.setdefault(topic, [name, text, enc, md, array("q"),
+                                            [] if store is None else array("q")])
+            g[4].extend(s.times.get(cid, ()))
+            g[5].extend(s.datas.get(cid, ()))
     out_topics: dict[str, TopicData] = {}
     changes: list[ParameterChange] = []
     last_time = None
     for topic, (name, text, enc, md, times, datas) in gathered.items():
-        log_times = np.asarray(times, dtype=np.int64)
+        log_times = (np.frombuffer(times, dtype=np.int64).copy() if len(times)
+                     else np.zeros(0, dtype=np.int64))
         if len(log_times):
             lt = int(log_times.max())
             last_time = lt if last_time is None else max(last_time, lt)
+        if store is not None:
+            datas = np.frombuffer(datas, dtype=np.int64) if len(datas) else np.zeros(0, np.int64)
         if len(log_times) > 1 and np.any(np.diff(log_times) < 0):
             order = np.argsort(log_times, kind="stable")
             log_times = log_times[order]
-            datas = [datas[i] for i in order]
+            datas = datas[order] if store is not None else [datas[i] for i in order]
         td = TopicData(name=topic, msgtype=name, log_time_ns=log_times,
                        t=(log_times - origin) / 1e9, schema_text=text,
                        offered_qos_profiles=md.get("offered_qos_profiles", ""))
+        if store is not None:
+            datas = LazyDatas(store, datas)
         if enc != "cdr":
             warnings.append(f"{topic}: message encoding {enc!r} not decoded")
+        elif store is not None and name != PARAMETER_EVENT:
+            pass  # lazy: bytes stay in the file
         else:
             try:
                 if name == cdr.FLOAT64:
@@ -592,7 +702,7 @@ def read_bag(path: str | Path, topics: list[str] | None = None, *,
             except Exception as exc:  # noqa: BLE001 - report, keep the other topics
                 warnings.append(f"{topic}: could not decode {name}: {exc}")
         td._datas = datas
-        if keep_raw:
+        if keep_raw or store is not None:
             td.raw = datas
         out_topics[topic] = td
     if topics is not None:
