@@ -241,3 +241,20 @@ def test_few_noisy_cycles_are_not_called_sustained():
     x = np.sqrt(2.0) * np.sin(2 * np.pi * 7 * t) + _red_noise(t.size, 0.02, rng)
     rec = recording_from_arrays(t, {"x_c": -6e-8 + 1e-8 * x}, params=P)
     assert analyze(rec, predict_=False).segments[0].observed_class == "sustained_oscillation"
+
+
+def test_too_few_cycles_for_the_coherence_is_not_called_decaying():
+    """Under ~11 periods the coherence over 5 periods cannot be measured: a noisy peak is then
+    noisy_steady ("too few to tell"), a clean undamped one sustained, never 'decaying'."""
+    t = grid(6.0)  # 1.75 Hz: ~7 cycles after the transient (1.8 s)
+    rng = np.random.default_rng(5)
+    noisy = -6e-8 + 1e-8 * (np.sin(2 * np.pi * 1.75 * t) + 0.7 * rng.standard_normal(t.size))
+    seg = analyze(recording_from_arrays(t, {"x_c": noisy}, params=P),
+                  predict_=False).segments[0]
+    assert seg.stats["x_c"].coherence is None
+    assert seg.observed_class == "noisy_steady" and "too few" in seg.evidence["reason"]
+    clean = -6e-8 + 1e-8 * np.sin(2 * np.pi * 1.75 * t)
+    seg = analyze(recording_from_arrays(t, {"x_c": clean}, params=P),
+                  predict_=False).segments[0]
+    assert seg.stats["x_c"].clean and seg.stats["x_c"].coherence is None
+    assert seg.observed_class == "sustained_oscillation"

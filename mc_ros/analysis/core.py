@@ -281,7 +281,16 @@ def classify_signals(stats: dict[str, SignalStats], sel: dict[str, np.ndarray],
             ev["reason"] = f"cycle amplitude falls to {r:.2f} of its start within the segment"
             return "decaying_oscillation", ev
     # 5. coherent (sustained) or noise-driven and damped
-    coh = x.coherence or 0.0
+    if x.coherence is None:  # fewer than ~11 periods: coherence over 5 periods not measurable
+        if x.clean and n_cyc >= 6:
+            ev["reason"] = (f"clean cycles at {x.frequency_hz:.3g} Hz whose amplitude does not "
+                            f"decay ({n_cyc} cycles; too few to measure the coherence)")
+            return "sustained_oscillation", ev
+        ev["reason"] = (f"spectral peak at {x.frequency_hz:.3g} Hz, but {n_cyc} cycles are too "
+                        "few to tell a sustained oscillation from a damped one or from noise "
+                        "(the coherence needs ~11 periods; a longer segment decides)")
+        return (None if x.clean else "noisy_steady"), ev
+    coh = x.coherence
     need = rule.min_coherence if x.clean else max(rule.min_coherence,
                                                   rule.coherence_cycles / math.sqrt(n_cyc))
     ev["coherence_needed"] = need
@@ -514,9 +523,12 @@ def _segments(rec: Recording, bounds: list[dict], rule: Rule, predict_: bool,
         cls, ev = classify_signals(stats, sel, b["parameters"], rule)
         agrees, agreement = _agreement(cls, stats, pred, rec.model, rule)
         n = int(sel["t"].size)
-        if cls is None:
+        if cls is None and ev.get("reason") == "too few samples":
             warnings.append(f"segment {i} ({b['start']:.3f}-{b['end']:.3f} s): {n} samples "
                             "after the transient, too few to classify")
+        elif cls is None:
+            warnings.append(f"segment {i} ({b['start']:.3f}-{b['end']:.3f} s) not classified: "
+                            f"{ev.get('reason')}")
         seg = Segment(index=i, start=float(b["start"]), end=float(b["end"]),
                       parameters=b["parameters"], changed=b["changed"], transient_s=tr,
                       analysed_from=t_from, samples=n, observed_class=cls, stats=stats,
