@@ -87,7 +87,8 @@ def format_table(doc: dict) -> str:
            "  ".join("-" * w for w in widths)]
     out += ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
     notes = [f"segment {s['index']}: {s['agreement']['note']}" for s in doc["segments"]
-             if s.get("agreement", {}).get("note") and s["agrees"] is False]
+             if s.get("agreement", {}).get("note")
+             and (s["agrees"] is False or s["agreement"]["note"].startswith("inconclusive"))]
     rec = doc["recording"]
     info = (f"{rec['path']}: {rec.get('model') or 'unknown model'}, {rec['duration_s']:.2f} s, "
             f"start parameters from {doc['parameter_source']}")

@@ -258,3 +258,15 @@ def test_too_few_cycles_for_the_coherence_is_not_called_decaying():
                   predict_=False).segments[0]
     assert seg.stats["x_c"].clean and seg.stats["x_c"].coherence is None
     assert seg.observed_class == "sustained_oscillation"
+
+
+def test_inconclusive_segment_neither_agrees_nor_disagrees():
+    """A short noisy oscillation at a point the mean field predicts a limit cycle for: too few
+    cycles to tell, so `agrees` is null with an 'inconclusive' note (not a false 'false')."""
+    t = grid(6.0)
+    rng = np.random.default_rng(5)
+    x = -6e-8 + 1e-8 * (np.sin(2 * np.pi * 1.75 * t) + 0.7 * rng.standard_normal(t.size))
+    seg = analyze(recording_from_arrays(t, {"x_c": x}, params=P), limit_cycle=False).segments[0]
+    assert seg.predicted["phase"] == "US" and seg.observed_class == "noisy_steady"
+    assert seg.evidence["inconclusive"] is True
+    assert seg.agrees is None and seg.agreement["note"].startswith("inconclusive")

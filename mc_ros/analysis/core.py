@@ -289,6 +289,7 @@ def classify_signals(stats: dict[str, SignalStats], sel: dict[str, np.ndarray],
         ev["reason"] = (f"spectral peak at {x.frequency_hz:.3g} Hz, but {n_cyc} cycles are too "
                         "few to tell a sustained oscillation from a damped one or from noise "
                         "(the coherence needs ~11 periods; a longer segment decides)")
+        ev["inconclusive"] = True
         return (None if x.clean else "noisy_steady"), ev
     coh = x.coherence
     need = rule.min_coherence if x.clean else max(rule.min_coherence,
@@ -302,6 +303,7 @@ def classify_signals(stats: dict[str, SignalStats], sel: dict[str, np.ndarray],
         ev["reason"] = (f"spectral peak at {x.frequency_hz:.3g} Hz, coherence {coh:.2f}, but "
                         f"{n_cyc} noisy cycles are too few to tell a sustained oscillation from "
                         f"noise (coherence {need:.2g} needed; a longer segment decides)")
+        ev["inconclusive"] = True
         return "noisy_steady", ev
     ev["reason"] = (f"spectral peak at {x.frequency_hz:.3g} Hz but the oscillation loses "
                     f"coherence within 5 periods ({_g(x.coherence)} < {rule.min_coherence:g}): "
@@ -408,11 +410,16 @@ def _clean(o):
 
 
 def _agreement(observed: str | None, stats: dict[str, SignalStats], pred: dict | None,
-               model: str | None, rule: Rule) -> tuple[bool | None, dict]:
+               model: str | None, rule: Rule,
+               evidence: dict | None = None) -> tuple[bool | None, dict]:
     if observed is None or pred is None:
         return None, {"class": None, "frequency": None, "note": "not classified"}
     expected = pred["expected_classes"]
     cls_ok = observed in expected
+    if not cls_ok and (evidence or {}).get("inconclusive"):
+        return None, {"class": None, "frequency": None, "expected": expected,
+                      "note": (f"inconclusive: a spectral peak, but too few cycles to confirm "
+                               f"or rule out the predicted {' or '.join(expected)}")}
     freq_ok = None
     note = ""
     lc = pred.get("limit_cycle")
@@ -475,7 +482,7 @@ def analyze(source: Recording | str, *, rule: Rule | None = None, predict_: bool
             p = Params.from_mapping(seg.parameters, ignore=())
             seg.predicted = predict(p, limit_cycle=limit_cycle)
             seg.agrees, seg.agreement = _agreement(seg.observed_class, seg.stats,
-                                                   seg.predicted, rec.model, rule)
+                                                   seg.predicted, rec.model, rule, seg.evidence)
         if not keep_data:
             seg.data = {}
     return Analysis(recording=rec, segments=segments, rule=rule, warnings=warnings)
@@ -521,7 +528,7 @@ def _segments(rec: Recording, bounds: list[dict], rule: Rule, predict_: bool,
             if np.count_nonzero(ok) >= 2:
                 sel["force"] = {r: v[ok] for r, v in force.items()}
         cls, ev = classify_signals(stats, sel, b["parameters"], rule)
-        agrees, agreement = _agreement(cls, stats, pred, rec.model, rule)
+        agrees, agreement = _agreement(cls, stats, pred, rec.model, rule, ev)
         n = int(sel["t"].size)
         if cls is None and ev.get("reason") == "too few samples":
             warnings.append(f"segment {i} ({b['start']:.3f}-{b['end']:.3f} s): {n} samples "
