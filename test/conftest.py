@@ -69,6 +69,16 @@ def ros_env():
     return env
 
 
+def run_module(*args, check=True, timeout=300):
+    """``python -m ARGS...`` with this interpreter, output captured; asserts exit status 0
+    (with its stderr) unless ``check=False``."""
+    proc = subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True,
+                          timeout=timeout)
+    if check:
+        assert proc.returncode == 0, proc.stderr
+    return proc
+
+
 def stop_process(proc, timeout=10.0):
     """Stop a child the way ROS expects: SIGINT, wait; escalate only if it hangs."""
     if proc.poll() is not None:

@@ -1,8 +1,9 @@
 """Helpers for the sim_node tests (not a test module).
 
-* :class:`NodeProcess` -- sim_node in a child process (installed entry point when there is
-  one next to ``sys.executable``, else ``python -m mc_ros.node``), its merged stdout/stderr
-  collected by a thread so the child never blocks on a full pipe, ``wait_for_line``.
+* :class:`ChildProcess` -- a child process, its merged stdout/stderr collected by a thread so
+  the child never blocks on a full pipe, ``wait_for_match``; :class:`NodeProcess` -- sim_node
+  in one (installed entry point when there is one next to ``sys.executable``, else
+  ``python -m mc_ros.node``), ``wait_for_line``.
 * :class:`Probe` -- an rclpy node in the test process (own context) with subscriptions that
   record every message with its arrival time, parameter and service clients, and
   ``spin_until(condition, timeout)``: every wait is on a condition with a deadline.
@@ -28,17 +29,14 @@ def sim_node_argv() -> list[str]:
     return [sys.executable, "-m", "mc_ros.node"]
 
 
-class NodeProcess:
-    def __init__(self, ros_env: dict, ros_args: list[str], argv: list[str] | None = None,
-                 env: dict | None = None, cwd: Path | None = None):
-        env = dict(ros_env if env is None else env)
-        env["PYTHONUNBUFFERED"] = "1"
-        env.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
-        if argv is None:
-            argv = sim_node_argv()
-            env["PYTHONPATH"] = os.pathsep.join(
-                [str(REPO_ROOT)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
-        self.argv = list(argv) + ["--ros-args"] + list(ros_args)
+class ChildProcess:
+    """A child process whose merged stdout/stderr lines a thread collects (so the child never
+    blocks on a full pipe); ``wait_for_match`` waits on them with a deadline."""
+
+    name = "child process"  #: used in failure messages
+
+    def __init__(self, argv: list[str], env: dict, cwd: Path | None = None):
+        self.argv = list(argv)
         self.proc = subprocess.Popen(self.argv, env=env, cwd=str(cwd or REPO_ROOT),
                                      stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         self.lines: list[str] = []
@@ -58,25 +56,35 @@ class NodeProcess:
         with self._cond:
             return "\n".join(self.lines)
 
-    def wait_for_line(self, pattern: str, timeout: float = 30.0, start: int = 0) -> str:
+    def output_unlocked(self) -> str:
+        return "\n".join(self.lines[-60:])
+
+    def wait_for_match(self, pattern: str, timeout: float = 30.0, start: int = 0) -> re.Match:
+        """The first match of ``pattern`` in an output line (from line ``start`` on)."""
         rx = re.compile(pattern)
         deadline = time.monotonic() + timeout
         with self._cond:
             while True:
                 for line in self.lines[start:]:
-                    if rx.search(line):
-                        return line
+                    m = rx.search(line)
+                    if m:
+                        return m
                 if self.proc.poll() is not None and not self._reader.is_alive():
-                    raise AssertionError(f"sim_node exited ({self.proc.returncode}) before "
+                    raise AssertionError(f"{self.name} exited ({self.proc.returncode}) before "
                                          f"{pattern!r}:\n{self.output_unlocked()}")
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise AssertionError(f"timed out waiting for {pattern!r}:\n"
                                          f"{self.output_unlocked()}")
-                self._cond.wait(timeout=min(left, 0.5))
+                self._cond.wait(timeout=min(left, 0.2))
 
-    def output_unlocked(self) -> str:
-        return "\n".join(self.lines[-60:])
+    def wait(self, timeout: float) -> int:
+        try:
+            rc = self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"still running after {timeout} s:\n{self.output()}") from None
+        self._reader.join(timeout=5)
+        return rc
 
     def stop(self, timeout: float = 20.0) -> int:
         rc = stop_process(self.proc, timeout=timeout)
@@ -88,6 +96,24 @@ class NodeProcess:
         rc = self.proc.wait(timeout=10)
         self._reader.join(timeout=5)
         return rc
+
+
+class NodeProcess(ChildProcess):
+    name = "sim_node"
+
+    def __init__(self, ros_env: dict, ros_args: list[str], argv: list[str] | None = None,
+                 env: dict | None = None, cwd: Path | None = None):
+        env = dict(ros_env if env is None else env)
+        env["PYTHONUNBUFFERED"] = "1"
+        env.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
+        if argv is None:
+            argv = sim_node_argv()
+            env["PYTHONPATH"] = os.pathsep.join(
+                [str(REPO_ROOT)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+        super().__init__(list(argv) + ["--ros-args"] + list(ros_args), env, cwd)
+
+    def wait_for_line(self, pattern: str, timeout: float = 30.0, start: int = 0) -> str:
+        return self.wait_for_match(pattern, timeout, start).string
 
 
 class Probe:

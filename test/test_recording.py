@@ -281,13 +281,18 @@ def test_crash_leaves_recoverable_bag(tmp_path):
     assert meta["rosbag2_bagfile_information"]["message_count"] == 1000
 
 
-def test_cut_anywhere_recovers_prefix(tmp_path):
+def _ramp_bag_bytes(tmp_path, chunk_size: int) -> bytes:
+    """The .mcap bytes of a bag of 3000 x_c samples 0, 1, 2, ... in chunks of ``chunk_size``."""
     path = tmp_path / "b"
-    with BagWriter(path, flush_interval=3600, chunk_size=2000) as w:
+    with BagWriter(path, flush_interval=3600, chunk_size=chunk_size) as w:
         w.add_topic("/x_c", cdr.FLOAT64)
-        st = stamp_function(0, 200.0)(1, 3000)
-        w.write_many("/x_c", cdr.float64_batch(np.arange(3000.0)), st)
-    data = (path / "b_0.mcap").read_bytes()
+        w.write_many("/x_c", cdr.float64_batch(np.arange(3000.0)),
+                     stamp_function(0, 200.0)(1, 3000))
+    return (path / "b_0.mcap").read_bytes()
+
+
+def test_cut_anywhere_recovers_prefix(tmp_path):
+    data = _ramp_bag_bytes(tmp_path, 2000)
     rng = np.random.default_rng(1)
     previous = -1
     for cut in sorted(rng.integers(len(data) // 8, len(data), 12)):
@@ -383,12 +388,7 @@ def test_metadata_yaml_text_matches_bag_metadata(tmp_path, name):
 
 
 def test_damaged_chunk_is_skipped_and_reported(tmp_path):
-    path = tmp_path / "b"
-    with BagWriter(path, flush_interval=3600, chunk_size=4000) as w:
-        w.add_topic("/x_c", cdr.FLOAT64)
-        w.write_many("/x_c", cdr.float64_batch(np.arange(3000.0)),
-                     stamp_function(0, 200.0)(1, 3000))
-    data = bytearray((path / "b_0.mcap").read_bytes())
+    data = bytearray(_ramp_bag_bytes(tmp_path, 4000))
     for where, first in ((len(data) // 2, False), (200, True)):  # a middle chunk, the first one
         bad = bytearray(data)
         bad[where:where + 64] = b"\xff" * 64
@@ -425,12 +425,7 @@ def test_lazy_raw_reads_the_same_bytes(tmp_path, bag):
     _same_lazy_and_eager(Path(__file__).parent / "data" / "sim_node_session")
     crashed = _crashed_copy(tmp_path, 1000, 300)
     assert len(_same_lazy_and_eager(crashed)["x_c"]) == 1000
-    path = tmp_path / "b"
-    with BagWriter(path, flush_interval=3600, chunk_size=4000) as w:
-        w.add_topic("/x_c", cdr.FLOAT64)
-        w.write_many("/x_c", cdr.float64_batch(np.arange(3000.0)),
-                     stamp_function(0, 200.0)(1, 3000))
-    data = bytearray((path / "b_0.mcap").read_bytes())
+    data = bytearray(_ramp_bag_bytes(tmp_path, 4000))
     data[len(data) // 2:len(data) // 2 + 64] = b"\xff" * 64
     (tmp_path / "bad.mcap").write_bytes(bytes(data))
     assert 2000 < len(_same_lazy_and_eager(tmp_path / "bad.mcap")["x_c"]) < 3000

@@ -17,9 +17,7 @@ import pickle
 import re
 import shutil
 import signal
-import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -113,7 +111,7 @@ if __name__ == "__main__" and len(sys.argv) > 1 and sys.argv[1] == "sub":
 # =============================================================================================
 import pytest  # noqa: E402
 
-from conftest import stop_process  # noqa: E402
+from sim_node_harness import ChildProcess  # noqa: E402
 from mc_ros.recording import BagWriter, cdr, read_bag  # noqa: E402
 from mc_ros.replay import (  # noqa: E402
     ReplayError, build_plan, main, parse_offered_qos, parse_remaps, resolve_qos,
@@ -125,68 +123,25 @@ def fixture_bag():
     return read_bag(FIXTURE, keep_raw=True)
 
 
-class Proc:
-    """A child process with its output lines collected by a thread."""
+class Proc(ChildProcess):
+    """A Python child process (``python ARGV...``) with its output lines collected."""
 
-    def __init__(self, argv, env, stderr_to_stdout=True):
+    def __init__(self, argv, env):
         env = dict(env)
         env["PYTHONUNBUFFERED"] = "1"
         env["PYTHONPATH"] = os.pathsep.join(
             [str(REPO), str(TEST_DIR)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep)
                                           if p])
-        self.proc = subprocess.Popen([sys.executable] + list(argv), env=env, cwd=str(REPO),
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     text=True)
-        self.lines: list[str] = []
-        self._cond = threading.Condition()
-        self._t = threading.Thread(target=self._read, daemon=True)
-        self._t.start()
-
-    def _read(self):
-        for line in self.proc.stdout:
-            with self._cond:
-                self.lines.append(line.rstrip("\n"))
-                self._cond.notify_all()
-        with self._cond:
-            self._cond.notify_all()
+        super().__init__([sys.executable] + list(argv), env, REPO)
 
     def text(self) -> str:
-        with self._cond:
-            return "\n".join(self.lines)
+        return self.output()
 
     def wait_for(self, pattern: str, timeout: float) -> re.Match:
-        rx = re.compile(pattern)
-        deadline = time.monotonic() + timeout
-        with self._cond:
-            while True:
-                for line in self.lines:
-                    m = rx.search(line)
-                    if m:
-                        return m
-                if self.proc.poll() is not None and not self._t.is_alive():
-                    raise AssertionError(f"exited ({self.proc.returncode}) before {pattern!r}:"
-                                         f"\n{self.text_unlocked()}")
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    raise AssertionError(f"timed out waiting for {pattern!r}:\n"
-                                         f"{self.text_unlocked()}")
-                self._cond.wait(min(left, 0.2))
+        return self.wait_for_match(pattern, timeout)
 
-    def text_unlocked(self) -> str:
-        return "\n".join(self.lines[-50:])
-
-    def wait(self, timeout: float) -> int:
-        try:
-            rc = self.proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            raise AssertionError(f"still running after {timeout} s:\n{self.text()}") from None
-        self._t.join(5)
-        return rc
-
-    def stop(self) -> int:
-        rc = stop_process(self.proc)
-        self._t.join(5)
-        return rc
+    def stop(self, timeout: float = 10.0) -> int:
+        return super().stop(timeout)
 
 
 @pytest.fixture

@@ -1,20 +1,12 @@
 """mc_simulate --change: parameter changes mid-run, recorded as sim_node records them."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-
-def run(*args, check=True):
-    proc = subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True,
-                          timeout=300)
-    if check:
-        assert proc.returncode == 0, proc.stderr
-    return proc
+from conftest import run_module as run
 
 
 def test_change_across_the_hopf_line_is_recorded_and_analysed(tmp_path):

@@ -1,22 +1,13 @@
 """mc_stability and mc_phase_diagram as a user runs them: real processes, real files."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
+from conftest import run_module as run
 from mc_ros import model
 from mc_ros.params import Params
-
-
-def run(*args, check=True):
-    proc = subprocess.run([sys.executable, "-m", *args], capture_output=True, text=True,
-                          timeout=300)
-    if check:
-        assert proc.returncode == 0, proc.stderr
-    return proc
 
 
 def stability_json(*args):
