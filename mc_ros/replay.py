@@ -297,25 +297,15 @@ def _recorded_hashes(meta: dict | None) -> dict[str, str]:
     return out
 
 
-def _bag_path(path: str | Path) -> tuple[Path, str | None]:
-    """``x.mcap`` that does not exist but names a bag directory ``x`` (what ``mc_simulate
-    --out x.mcap`` writes): that directory, with a note."""
-    from mc_ros.recording.reader import bag_directory_for
-
-    d = bag_directory_for(path)
-    return (d, f"{path} does not exist; playing the bag directory {d}") if d else (Path(path),
-                                                                                  None)
-
-
 def build_plan(path: str | Path, *, topics: Sequence[str] | None = None,
                remaps: dict[str, str] | None = None, start_offset: float = 0.0,
                qos_overrides: dict[str, dict[str, Any]] | None = None,
                exclude: Sequence[str] = (), import_types: bool = True) -> Plan:
     """Read the bag and work out what to publish (raises :class:`ReplayError` / BagError)."""
     from mc_ros.recording import read_bag
-    from mc_ros.recording.reader import LazyDatas
+    from mc_ros.recording.reader import LazyDatas, bag_directory_for
 
-    path, note = _bag_path(path)
+    path, note = bag_directory_for(path, "playing")  # x.mcap -> bag directory x
     bag = read_bag(path, lazy_raw=True)  # message bytes stay in the file until published
     remaps = dict(remaps or {})
     overrides = dict(qos_overrides or {})

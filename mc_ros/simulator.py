@@ -302,6 +302,7 @@ class StochasticSimulator(_SimulatorBase):
         self._counts(params)
         self._params = params
         self.seed = self._check_seed(seed)
+        self._stop_costs: deque[float] = deque(maxlen=9)  # see _STOP_COST_GUESS
         self.reset()
 
     # -- properties -------------------------------------------------------------------------
@@ -417,18 +418,18 @@ class StochasticSimulator(_SimulatorBase):
     _CALL_OVERHEAD = 4e-5
 
     def _stop_cost(self) -> float:
-        costs = getattr(self, "_stop_costs", None)
+        costs = self._stop_costs
         return float(np.median(costs)) if costs else self._STOP_COST_GUESS
 
     def _measured(self, seconds: float, visits: float) -> None:
         if visits >= self._MEASURE_VISITS:
-            if getattr(self, "_stop_costs", None) is None:
-                self._stop_costs = deque(maxlen=9)
             busy = max(seconds - self._CALL_OVERHEAD, 0.2 * seconds)
             self._stop_costs.append(busy / visits)
 
-    def _visits(self) -> int:
-        return self._STOP_FIXED_VISITS + int(self._ist[_k.IST["n_m"]] + self._ist[_k.IST["n_c"]])
+    def _visits(self, motors: str = "n_m", clutches: str = "n_c") -> int:
+        """Visits per stop with the attached (default) or, with "N_m", "N_c", all molecules."""
+        ist = self._ist
+        return self._STOP_FIXED_VISITS + int(ist[_k.IST[motors]] + ist[_k.IST[clutches]])
 
     def _run_budgeted(self, segs: list[float], budget: float) -> Samples:
         """``advance_samples`` in kernel calls of a bounded number of stops until ``budget``
@@ -442,9 +443,9 @@ class StochasticSimulator(_SimulatorBase):
         deadline = time.perf_counter() + budget
         before = self._fst[list(self._INTEGRALS)].copy()
         seg = np.asarray(segs, dtype=np.float64)
-        rows, done, s_stop = [], 0, -1
+        rows, done = [], 0
         i_stops = _k.IST["stops"]
-        n_all = self._STOP_FIXED_VISITS + int(self._ist[_k.IST["N_m"]] + self._ist[_k.IST["N_c"]])
+        n_all = self._visits("N_m", "N_c")
         while seg.size:
             left = deadline - time.perf_counter() - self._CALL_OVERHEAD
             if left <= 0 and rows:  # every call makes some progress, however small the budget
@@ -617,7 +618,7 @@ class _OverBudget(Exception):
 
 
 def _with_deadline(fun, deadline: float):
-    """``fun`` that raises :class:`_OverBudget` once ``time.perf_counter()`` passes ``deadline``."""
+    """``fun`` raising :class:`_OverBudget` once ``time.perf_counter()`` passes ``deadline``."""
     clock = time.perf_counter
 
     def bounded(tau, s):
@@ -650,6 +651,7 @@ class MeanFieldSimulator(_SimulatorBase):
         self._sample_period = _check_positive("sample_period", sample_period)
         self._params = params
         self.seed = int(seed)
+        self._chunk: int | None = None  # samples per budgeted integration; None: no limit
         self.reset()
 
     @property
@@ -724,7 +726,7 @@ class MeanFieldSimulator(_SimulatorBase):
         (no limit again from 4096 on)."""
         parts: list[Samples] = []
         left = n
-        chunk = getattr(self, "_chunk", None)  # None: no limit (until a deadline is missed)
+        chunk = self._chunk
         while left > 0:
             m = left if chunk is None else min(left, chunk)
             try:

@@ -530,12 +530,12 @@ def _segments(rec: Recording, bounds: list[dict], rule: Rule, predict_: bool,
         cls, ev = classify_signals(stats, sel, b["parameters"], rule)
         agrees, agreement = _agreement(cls, stats, pred, rec.model, rule, ev)
         n = int(sel["t"].size)
-        if cls is None and ev.get("reason") == "too few samples":
-            warnings.append(f"segment {i} ({b['start']:.3f}-{b['end']:.3f} s): {n} samples "
-                            "after the transient, too few to classify")
-        elif cls is None:
+        if cls is None and ev.get("inconclusive"):
             warnings.append(f"segment {i} ({b['start']:.3f}-{b['end']:.3f} s) not classified: "
                             f"{ev.get('reason')}")
+        elif cls is None:
+            warnings.append(f"segment {i} ({b['start']:.3f}-{b['end']:.3f} s): {n} samples "
+                            "after the transient, too few to classify")
         seg = Segment(index=i, start=float(b["start"]), end=float(b["end"]),
                       parameters=b["parameters"], changed=b["changed"], transient_s=tr,
                       analysed_from=t_from, samples=n, observed_class=cls, stats=stats,

@@ -183,9 +183,7 @@ def resolve_bag_path(path: str | Path) -> tuple[Path, str | None]:
     (what ``mc_simulate --out x.mcap`` writes) reads that directory."""
     from mc_ros.recording.reader import bag_directory_for
 
-    d = bag_directory_for(path)
-    return (d, f"{path} does not exist; reading the bag directory {d}") if d else (Path(path),
-                                                                                  None)
+    return bag_directory_for(path, "reading")
 
 
 def load_recording(path: str | Path, *, topics: Mapping[str, str] | None = None,
@@ -294,7 +292,7 @@ def load_recording(path: str | Path, *, topics: Mapping[str, str] | None = None,
 def _resets(bag, origin: int, node: str | None) -> list[float]:
     """Times [s] of the recorded ``~/reset`` calls (of ``node`` only, when given)."""
     want = None if not node else {node, "/" + node.lstrip("/")}
-    return sorted((r.log_time_ns - origin) / 1e9 for r in getattr(bag, "resets", ())
+    return sorted((r.log_time_ns - origin) / 1e9 for r in bag.resets
                   if want is None or not r.node or r.node in want)
 
 

@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import json
 import struct
-from array import array
 import zlib
+from array import array
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
@@ -235,15 +235,16 @@ class Bag:
 
 # -- locating the file ---------------------------------------------------------------------
 
-def bag_directory_for(path: str | Path) -> Path | None:
-    """The bag directory ``x`` when ``path`` is an ``x.mcap`` that does not exist but ``x`` is a
-    bag directory (what ``mc_simulate --out x.mcap`` writes); else None."""
+def bag_directory_for(path: str | Path, doing: str = "reading") -> tuple[Path, str | None]:
+    """(path to use, note): the bag directory ``x`` with a note ("x.mcap does not exist;
+    ``doing`` the bag directory x") when ``path`` is an ``x.mcap`` that does not exist but
+    ``x`` is a bag directory (what ``mc_simulate --out x.mcap`` writes); else (path, None)."""
     p = Path(path)
     if p.suffix == ".mcap" and not p.exists():
         d = p.with_suffix("")
         if d.is_dir() and ((d / "metadata.yaml").is_file() or any(d.glob("*.mcap"))):
-            return d
-    return None
+            return d, f"{p} does not exist; {doing} the bag directory {d}"
+    return p, None
 
 
 def resolve_bag_path(path: str | Path) -> tuple[Path, list[Path], dict | None, list[str]]:
@@ -344,7 +345,8 @@ class _ChunkStore:
     CACHE_CHUNKS = 16
 
     def __init__(self):
-        self.chunks: list[tuple[Path, int, int, str, int, int]] = []  # file, at, len, comp, size, crc
+        #: file, offset and length of the compressed records, compression, size, crc
+        self.chunks: list[tuple[Path, int, int, str, int, int]] = []
         self.files: list[Path] = []
         self.loc_chunk = array("q")  # chunk index, or -1 - file index (record not in a chunk)
         self.loc_off = array("q")
