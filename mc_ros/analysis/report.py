@@ -33,6 +33,14 @@ _CLASS_COLOURS = {"steady": "#440154", "noisy_steady": "#5b7fa8",
 _MAX_PLOT = 20000
 
 
+def _save(fig, out: Path, name: str, plt) -> str:
+    """Lay out, write ``out/name`` (PNG, 110 dpi), close the figure; returns ``name``."""
+    fig.tight_layout()
+    fig.savefig(out / name, dpi=110)
+    plt.close(fig)
+    return name
+
+
 def _plt():
     import matplotlib
 
@@ -118,11 +126,7 @@ def _timeseries(a: Analysis, out: Path, plt) -> str:
     fig.suptitle(f"{Path(rec.path).name if rec.path else 'arrays'}"
                  f"{' (' + rec.model + ')' if rec.model else ''}: segments (dashed), "
                  "discarded transients (grey)", fontsize=9)
-    fig.tight_layout()
-    name = "timeseries.png"
-    fig.savefig(out / name, dpi=110)
-    plt.close(fig)
-    return name
+    return _save(fig, out, "timeseries.png", plt)
 
 
 def _portrait(seg: Segment, out: Path, plt, mf) -> str | None:
@@ -144,11 +148,7 @@ def _portrait(seg: Segment, out: Path, plt, mf) -> str | None:
     ax.set_ylabel("n_m")
     ax.set_title(f"segment {seg.index}: n_m - x_c phase portrait", fontsize=9)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    name = f"segment_{seg.index}_portrait.png"
-    fig.savefig(out / name, dpi=110)
-    plt.close(fig)
-    return name
+    return _save(fig, out, f"segment_{seg.index}_portrait.png", plt)
 
 
 def _spectrum(seg: Segment, out: Path, plt) -> str | None:
@@ -180,11 +180,7 @@ def _spectrum(seg: Segment, out: Path, plt) -> str | None:
     ax.set_ylabel("PSD of x_c [nm²/Hz]")
     ax.set_title(f"segment {seg.index}: power spectrum", fontsize=9)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    name = f"segment_{seg.index}_spectrum.png"
-    fig.savefig(out / name, dpi=110)
-    plt.close(fig)
-    return name
+    return _save(fig, out, f"segment_{seg.index}_spectrum.png", plt)
 
 
 def _comparison(seg: Segment, out: Path, plt, mf, model: str | None) -> str | None:
@@ -205,11 +201,7 @@ def _comparison(seg: Segment, out: Path, plt, mf, model: str | None) -> str | No
     for ax in axes:
         ax.set_xlabel("t [s]")
     axes[0].set_ylabel("x_c [nm]")
-    fig.tight_layout()
-    name = f"segment_{seg.index}_comparison.png"
-    fig.savefig(out / name, dpi=110)
-    plt.close(fig)
-    return name
+    return _save(fig, out, f"segment_{seg.index}_comparison.png", plt)
 
 
 def _phase_diagrams(a: Analysis, out: Path, plt) -> list[str]:
@@ -245,11 +237,8 @@ def _phase_diagrams(a: Analysis, out: Path, plt) -> list[str]:
         ax.set_xlabel("v_u [µm/s]")
         ax.set_ylabel("N_c")
         ax.set_title("segments on the N_c - v_u phase diagram (linear analysis)", fontsize=9)
-        fig.tight_layout()
-        name = "phase_diagram.png" if gi == 0 else f"phase_diagram_{gi}.png"
-        fig.savefig(out / name, dpi=110)
-        plt.close(fig)
-        names.append(name)
+        names.append(_save(fig, out, "phase_diagram.png" if gi == 0
+                           else f"phase_diagram_{gi}.png", plt))
     return names
 
 
