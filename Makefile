@@ -5,7 +5,7 @@
 #   make run        run the main job ($(RUN_CMD): sim_node) on its built-in defaults; Ctrl-C stops it
 #   make test       run the whole test suite (what CI runs)
 #   make test-fast  the quick subset for development: no ROS processes, nothing slow
-#   make lint       ruff check, ruff format --check (on $(FORMATTED)), mypy
+#   make lint       ruff check, ruff format --check, mypy (the whole tree)
 #
 # The venv is rebuilt only when requirements.txt, requirements-dev.txt, setup.py, setup.cfg or
 # package.xml change (stamp file .venv/.mc_ros.stamp), so every target is fast once it exists.
@@ -21,11 +21,6 @@ REQS    := requirements.txt requirements-dev.txt
 # Other entry points: make run RUN_CMD=.venv/bin/mc_stability
 RUN_CMD ?= $(VENV)/bin/sim_node
 ARGS    ?=
-
-# Files kept in `ruff format` style (checked by `make lint`): the core and bag layers (issue 9)
-# and the tooling's own files. The rest of the tree joins as it is formatted; add it here.
-FORMATTED := mc_ros/core mc_ros/bag setup.py test/conftest.py test/test_layers.py \
-             test/test_colcon_install.py test/test_make_run.py
 
 # Loopback only: never let DDS discovery leave this machine.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
@@ -62,8 +57,7 @@ test-fast: $(STAMP)
 lint: $(STAMP)
 	@rc=0; \
 	echo "ruff check"; $(VENV)/bin/ruff check . || rc=1; \
-	echo "ruff format --check (FORMATTED)"; \
-	$(if $(strip $(FORMATTED)),$(VENV)/bin/ruff format --check $(FORMATTED),true) || rc=1; \
+	echo "ruff format --check"; $(VENV)/bin/ruff format --check . || rc=1; \
 	echo "mypy (mypy.ini)"; $(VENV)/bin/mypy || rc=1; \
 	exit $$rc
 

@@ -24,9 +24,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from mc_ros.offline.analysis import Rule, analyze, recording_from_arrays  # noqa: E402
 from mc_ros.core import stats as sim_stats  # noqa: E402
 from mc_ros.core.params import Params  # noqa: E402
+from mc_ros.offline.analysis import Rule, analyze, recording_from_arrays  # noqa: E402
 
 FS = 200.0  # [Hz]
 SUSTAINED, DECAYING = "sustained_oscillation", "decaying_oscillation"
@@ -39,8 +39,10 @@ def red_noise(n: int, tau: float, rng: np.random.Generator) -> np.ndarray:
 def classes(x: np.ndarray, rules: list[Rule]) -> list[str | None]:
     t = np.arange(1, x.size + 1) / FS
     rec = recording_from_arrays(t, {"x_c": -6e-8 + 1e-8 * x}, params=Params())
-    return [analyze(rec, rule=r, predict_=False, limit_cycle=False).segments[0].observed_class
-            for r in rules]
+    return [
+        analyze(rec, rule=r, predict_=False, limit_cycle=False).segments[0].observed_class
+        for r in rules
+    ]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -51,8 +53,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--taus", type=float, nargs="+", default=[0.05, 0.1, 0.2, 0.5])
     ap.add_argument("--freqs", type=float, nargs="+", default=[2.0, 7.0])
     ap.add_argument("--snrs", type=float, nargs="+", default=[0.3, 1.0])
-    ap.add_argument("--coherence-cycles", type=float, default=Rule().coherence_cycles,
-                    help="Rule.coherence_cycles of the current rule (default: the shipped one)")
+    ap.add_argument(
+        "--coherence-cycles",
+        type=float,
+        default=Rule().coherence_cycles,
+        help="Rule.coherence_cycles of the current rule (default: the shipped one)",
+    )
     a = ap.parse_args(argv)
     rng = np.random.default_rng(a.seed)
     rules = [Rule(coherence_cycles=a.coherence_cycles), Rule(coherence_cycles=0.0)]
@@ -66,8 +72,10 @@ def main(argv: list[str] | None = None) -> int:
             s_base = sum(g[1] == SUSTAINED for g in got)
             d_now = sum(g[0] == DECAYING for g in got)
             fp_now, fp_base, cases = fp_now + s_now, fp_base + s_base, cases + a.runs
-            print(f"noise T={T:4.0f} s tau={tau:<5g}             {s_now:>6d}/{a.runs:<7d}"
-                  f"{s_base:>4d}/{a.runs:<4d} {d_now:>6d}/{a.runs}")
+            print(
+                f"noise T={T:4.0f} s tau={tau:<5g}             {s_now:>6d}/{a.runs:<7d}"
+                f"{s_base:>4d}/{a.runs:<4d} {d_now:>6d}/{a.runs}"
+            )
     for T in a.lengths:
         n = int(T * FS)
         t = np.arange(1, n + 1) / FS
@@ -79,10 +87,14 @@ def main(argv: list[str] | None = None) -> int:
                     got.append(classes(sig + red_noise(n, 0.02, rng), rules))
                 s_now = sum(g[0] == SUSTAINED for g in got)
                 s_base = sum(g[1] == SUSTAINED for g in got)
-                print(f"{f:g} Hz + noise T={T:4.0f} s SNR={snr:<4g} ({f * T:4.0f} cycles)"
-                      f"{s_now:>4d}/{a.runs:<7d}{s_base:>4d}/{a.runs}")
-    print(f"RESULT noise called sustained: {fp_now}/{cases} now, {fp_base}/{cases} baseline "
-          f"(ratio {fp_now / max(fp_base, 1):.2f})")
+                print(
+                    f"{f:g} Hz + noise T={T:4.0f} s SNR={snr:<4g} ({f * T:4.0f} cycles)"
+                    f"{s_now:>4d}/{a.runs:<7d}{s_base:>4d}/{a.runs}"
+                )
+    print(
+        f"RESULT noise called sustained: {fp_now}/{cases} now, {fp_base}/{cases} baseline "
+        f"(ratio {fp_now / max(fp_base, 1):.2f})"
+    )
     return 0
 
 

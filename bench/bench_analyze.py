@@ -50,8 +50,9 @@ def build(path: Path, seconds: float) -> Path:
     half = n_total // 2
     rng = np.random.default_rng(0)
     t0 = time.perf_counter()
-    with SessionRecorder(path, p, publish_rate=rate, seed=0, model="stochastic",
-                         metadata={"writer": "bench_analyze"}) as sw:
+    with SessionRecorder(
+        path, p, publish_rate=rate, seed=0, model="stochastic", metadata={"writer": "bench_analyze"}
+    ) as sw:
         k0 = 1
         block = 200  # one second per batch: chunks interleave the topics as sim_node's do
         while k0 <= n_total:
@@ -68,8 +69,7 @@ def build(path: Path, seconds: float) -> Path:
             s.k = k
             s.x_c = -6.4e-8 + osc * 1.4e-8 * np.sin(ph) + 3e-9 * rng.normal(size=n)
             s.y = 1.65e-8 + osc * 7e-9 * np.sin(ph + 1.0) + 1e-9 * rng.normal(size=n)
-            s.n_m = np.maximum(0, np.round(1.7 + osc * 1.4 * np.sin(ph + 2.0)
-                                           + rng.normal(size=n)))
+            s.n_m = np.maximum(0, np.round(1.7 + osc * 1.4 * np.sin(ph + 2.0) + rng.normal(size=n)))
             s.n_c = np.clip(np.round(3.5 + rng.normal(size=n)), 0, 4)
             s.traction = s.n_c * p.kappa_c * s.x_c
             s.substrate_displacement = s.traction / p.k_s
@@ -81,8 +81,11 @@ def build(path: Path, seconds: float) -> Path:
             else:
                 sw.write_samples(s)
             k0 += n
-    print(f"built {path} ({seconds:g} s, {6 * n_total + 1} messages) in "
-          f"{time.perf_counter() - t0:.1f} s", flush=True)
+    print(
+        f"built {path} ({seconds:g} s, {6 * n_total + 1} messages) in "
+        f"{time.perf_counter() - t0:.1f} s",
+        flush=True,
+    )
     return path
 
 
@@ -105,7 +108,8 @@ def time_iter_messages(mcap_path: Path, log_time_order: bool = False) -> tuple[f
     n = 0
     with open(mcap_path, "rb") as f:
         for _schema, _channel, _message in make_reader(f).iter_messages(
-                log_time_order=log_time_order):
+            log_time_order=log_time_order
+        ):
             n += 1
     return time.perf_counter() - t0, n
 
@@ -115,8 +119,11 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=3600.0)
     ap.add_argument("--keep", metavar="DIR", help="build the bag here once and reuse it")
     ap.add_argument("--repeat", type=int, default=2)
-    ap.add_argument("--no-ensemble", action="store_true",
-                    help="skip the extra measurement with the stochastic ensemble")
+    ap.add_argument(
+        "--no-ensemble",
+        action="store_true",
+        help="skip the extra measurement with the stochastic ensemble",
+    )
     args = ap.parse_args()
 
     import scipy.fft  # noqa: F401 - imports are not analysis time
@@ -154,14 +161,19 @@ def main() -> int:
                 t_cold = dt
             else:
                 t_an.append(dt)
-            print(f"repeat {i}: iter_messages {tr:.2f} s ({n} messages, {size / 1e6:.0f} MB), "
-                  f"load_recording {t_load[-1]:.2f} s, analyze {dt:.2f} s"
-                  f"{' (cold prediction cache)' if i == 0 else ''}", flush=True)
+            print(
+                f"repeat {i}: iter_messages {tr:.2f} s ({n} messages, {size / 1e6:.0f} MB), "
+                f"load_recording {t_load[-1]:.2f} s, analyze {dt:.2f} s"
+                f"{' (cold prediction cache)' if i == 0 else ''}",
+                flush=True,
+            )
         for s in res.segments:
             x = s.stats["x_c"]
-            print(f"  segment {s.index} {s.start:.1f}-{s.end:.1f} s: {s.observed_class}, "
-                  f"f = {x.frequency_hz:.4g} Hz, predicted {s.predicted['phase']}, "
-                  f"agrees {s.agrees}")
+            print(
+                f"  segment {s.index} {s.start:.1f}-{s.end:.1f} s: {s.observed_class}, "
+                f"f = {x.frequency_hz:.4g} Hz, predicted {s.predicted['phase']}, "
+                f"agrees {s.agrees}"
+            )
         ref, load = min(t_ref), min(t_load)
         warm = min(t_an) if t_an else t_cold
         extra = ""
@@ -170,17 +182,25 @@ def main() -> int:
             res = analyze(rec)
             t_ens = time.perf_counter() - t0
             e = res.ensemble
-            runs = [s.predicted_stochastic["runs_finished"] for s in res.segments
-                    if s.predicted_stochastic]
-            print(f"with the stochastic ensemble: analyze {t_ens:.2f} s, {e['wall_time_s']:.2f} s "
-                  f"of it the ensembles (budget {e['budget_s']:g} s, runs finished per segment "
-                  f"{runs}{'' if e['complete'] else ', budget ran out'})", flush=True)
+            runs = [
+                s.predicted_stochastic["runs_finished"]
+                for s in res.segments
+                if s.predicted_stochastic
+            ]
+            print(
+                f"with the stochastic ensemble: analyze {t_ens:.2f} s, {e['wall_time_s']:.2f} s "
+                f"of it the ensembles (budget {e['budget_s']:g} s, runs finished per segment "
+                f"{runs}{'' if e['complete'] else ', budget ran out'})",
+                flush=True,
+            )
             extra = f"; with the ensemble +{t_ens - warm:.2f} s"
         ok = load <= 1.5 * ref and t_cold < 5.0
-        print(f"SUMMARY {args.seconds:g} s @ 200 Hz: load {load:.2f} s = {load / ref:.2f} x "
-              f"mcap iter_messages ({ref:.2f} s; target <= 1.5 x); analysis of the loaded "
-              f"arrays without the ensemble {t_cold:.2f} s cold, {warm:.2f} s warm (target "
-              f"< 5 s){extra}: {'PASS' if ok else 'FAIL'}")
+        print(
+            f"SUMMARY {args.seconds:g} s @ 200 Hz: load {load:.2f} s = {load / ref:.2f} x "
+            f"mcap iter_messages ({ref:.2f} s; target <= 1.5 x); analysis of the loaded "
+            f"arrays without the ensemble {t_cold:.2f} s cold, {warm:.2f} s warm (target "
+            f"< 5 s){extra}: {'PASS' if ok else 'FAIL'}"
+        )
         return 0 if ok else 1
     finally:
         if tmp is not None:

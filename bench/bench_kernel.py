@@ -38,8 +38,14 @@ import numpy as np  # noqa: E402
 from mc_ros.core.params import Params  # noqa: E402
 from mc_ros.sim import DEFAULT_MAX_STEP, StochasticSimulator  # noqa: E402
 
-EVENT_KEYS = ("motor_attach", "motor_detach", "step_forward", "step_back", "clutch_attach",
-              "clutch_detach")
+EVENT_KEYS = (
+    "motor_attach",
+    "motor_detach",
+    "step_forward",
+    "step_back",
+    "clutch_attach",
+    "clutch_detach",
+)
 
 
 class NumpyReference:
@@ -62,11 +68,13 @@ class NumpyReference:
         f = p.kappa_m * y
         v = np.where(f <= 0, p.v_u, np.where(f <= p.f_s, p.v_u * (1 - f / p.f_s), -p.v_b))
         step = np.where(self.m_att, np.abs(v) / p.sigma, 0.0)
-        detach = np.where(self.m_att, p.omega_d0 * np.exp(np.minimum(
-            p.kappa_m * np.abs(y) / p.f_d, 50.0)), 0.0)
+        detach = np.where(
+            self.m_att, p.omega_d0 * np.exp(np.minimum(p.kappa_m * np.abs(y) / p.f_d, 50.0)), 0.0
+        )
         m_on = np.where(self.m_att, 0.0, p.omega_a)
-        c_off = np.where(self.c_att, p.k_off * np.exp(np.minimum(
-            p.kappa_c * np.abs(x) / p.F_b, 50.0)), 0.0)
+        c_off = np.where(
+            self.c_att, p.k_off * np.exp(np.minimum(p.kappa_c * np.abs(x) / p.F_b, 50.0)), 0.0
+        )
         c_on = np.where(self.c_att, 0.0, p.k_on)
         return np.concatenate([m_on, detach, step, c_on, c_off]), np.sign(v)
 
@@ -99,10 +107,10 @@ class NumpyReference:
                 continue
             self.events += 1
             cum = np.cumsum(r)
-            e = min(int(np.searchsorted(cum, self.rng.random() * total, side="right")),
-                    r.size - 1)
-            block, i = divmod(e, N_m) if e < 3 * N_m else (3 + (e - 3 * N_m) // N_c,
-                                                           (e - 3 * N_m) % N_c)
+            e = min(int(np.searchsorted(cum, self.rng.random() * total, side="right")), r.size - 1)
+            block, i = (
+                divmod(e, N_m) if e < 3 * N_m else (3 + (e - 3 * N_m) // N_c, (e - 3 * N_m) % N_c)
+            )
             if block == 0:
                 self.m_att[i] = True
                 self.m_y[i] = 0.0
@@ -132,16 +140,26 @@ def time_kernel(p: Params, duration: float, warmup: float = 1.0, seed: int = 1):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--duration", type=float, default=60.0,
-                    help="simulated seconds for the kernel at the benchmark point [s]")
-    ap.add_argument("--numpy-duration", type=float, default=2.0,
-                    help="simulated seconds for the NumPy baseline [s]")
+    ap.add_argument(
+        "--duration",
+        type=float,
+        default=60.0,
+        help="simulated seconds for the kernel at the benchmark point [s]",
+    )
+    ap.add_argument(
+        "--numpy-duration",
+        type=float,
+        default=2.0,
+        help="simulated seconds for the NumPy baseline [s]",
+    )
     args = ap.parse_args(argv)
 
     base = Params()
     p = base.replace(N_c=10.0, v_u=base.v0)
-    print(f"benchmark point: Table-1 defaults with N_c = 10, v_u = v0 = {base.v0:.6g} m/s; "
-          f"max_step = {DEFAULT_MAX_STEP:g} s; numba cache dir {os.environ['NUMBA_CACHE_DIR']}")
+    print(
+        f"benchmark point: Table-1 defaults with N_c = 10, v_u = v0 = {base.v0:.6g} m/s; "
+        f"max_step = {DEFAULT_MAX_STEP:g} s; numba cache dir {os.environ['NUMBA_CACHE_DIR']}"
+    )
 
     t0 = time.perf_counter()
     StochasticSimulator(p, seed=0).advance(0.001)
@@ -149,8 +167,10 @@ def main(argv=None) -> int:
     print(f"numba compile (first call, fresh cache): {compile_s:.2f} s (excluded below)")
 
     rtf, eps, sps, ev_per_sim_s, wall_per_stop = time_kernel(p, args.duration)
-    print(f"kernel: {rtf:.0f}x real time, {eps:.3g} events/s, {sps:.3g} stops/s "
-          f"({ev_per_sim_s:.0f} events per simulated s, {wall_per_stop * 1e9:.0f} ns per stop)")
+    print(
+        f"kernel: {rtf:.0f}x real time, {eps:.3g} events/s, {sps:.3g} stops/s "
+        f"({ev_per_sim_s:.0f} events per simulated s, {wall_per_stop * 1e9:.0f} ns per stop)"
+    )
 
     ref = NumpyReference(p, seed=1, max_step=DEFAULT_MAX_STEP)
     ref.run(0.2)  # warm-up
@@ -159,22 +179,31 @@ def main(argv=None) -> int:
     ref.run(args.numpy_duration)
     wall = time.perf_counter() - t0
     rtf_np = args.numpy_duration / wall
-    print(f"numpy reference: {rtf_np:.2f}x real time, {(ref.events - e0) / wall:.3g} events/s, "
-          f"{(ref.stops - s0) / wall:.3g} stops/s "
-          f"({wall / (ref.stops - s0) * 1e6:.1f} us per stop)")
+    print(
+        f"numpy reference: {rtf_np:.2f}x real time, {(ref.events - e0) / wall:.3g} events/s, "
+        f"{(ref.stops - s0) / wall:.3g} stops/s "
+        f"({wall / (ref.stops - s0) * 1e6:.1f} us per stop)"
+    )
 
     print("cost growth of the kernel (same point, counts scaled):")
-    for label, q in (("N_m x10", p.replace(N_m=10 * p.N_m)), ("N_c x10", p.replace(N_c=10 * p.N_c)),
-                     ("N_m x10, N_c x10", p.replace(N_m=10 * p.N_m, N_c=10 * p.N_c))):
+    for label, q in (
+        ("N_m x10", p.replace(N_m=10 * p.N_m)),
+        ("N_c x10", p.replace(N_c=10 * p.N_c)),
+        ("N_m x10, N_c x10", p.replace(N_m=10 * p.N_m, N_c=10 * p.N_c)),
+    ):
         dur = max(args.duration / 20, 1.0)
         r, e, s, ev, wps = time_kernel(q, dur)
-        print(f"  {label:17s}: {r:8.1f}x real time ({rtf / r:5.1f}x the cost), "
-              f"{ev:8.0f} events per simulated s, {wps * 1e9:6.0f} ns per stop")
+        print(
+            f"  {label:17s}: {r:8.1f}x real time ({rtf / r:5.1f}x the cost), "
+            f"{ev:8.0f} events per simulated s, {wps * 1e9:6.0f} ns per stop"
+        )
 
     ratio = rtf / rtf_np
     ok = rtf >= 300 and ratio >= 50
-    print(f"RESULT kernel {rtf:.0f}x real time, numpy {rtf_np:.2f}x real time, ratio {ratio:.0f}x; "
-          f"bars (>= 300x real time, >= 50x numpy): {'MET' if ok else 'NOT MET'}")
+    print(
+        f"RESULT kernel {rtf:.0f}x real time, numpy {rtf_np:.2f}x real time, ratio {ratio:.0f}x; "
+        f"bars (>= 300x real time, >= 50x numpy): {'MET' if ok else 'NOT MET'}"
+    )
     return 0
 
 

@@ -56,8 +56,15 @@ def kernel_segment(p: Params, seed: int, seconds: float):
     return s.t, {r: getattr(s, r) for r in ROLES}
 
 
-def analyse(t, sig, p: Params, model: str = "stochastic", rule: Rule | None = None,
-            seed: int | None = None, **kw):
+def analyse(
+    t,
+    sig,
+    p: Params,
+    model: str = "stochastic",
+    rule: Rule | None = None,
+    seed: int | None = None,
+    **kw,
+):
     """The one segment of arrays, as mc_analyze sees it (no ensemble unless asked; ``seed``:
     the recording's seed, as sim_node records it, which the ensemble's seeds derive from)."""
     kw.setdefault("ensemble", False)
@@ -68,13 +75,15 @@ def analyse(t, sig, p: Params, model: str = "stochastic", rule: Rule | None = No
 
 # -- found: the default node ---------------------------------------------------------------------
 
+
 def nc_falls(t: np.ndarray, n_c: np.ndarray) -> np.ndarray:
     """Times [s] of the samples at which n_c fell (a rupture)."""
     return t[1:][np.diff(n_c) < 0]
 
 
-def nc_collapses(t: np.ndarray, n_c: np.ndarray, hi: float, lo: float,
-                 window: float = 0.1) -> np.ndarray:
+def nc_collapses(
+    t: np.ndarray, n_c: np.ndarray, hi: float, lo: float, window: float = 0.1
+) -> np.ndarray:
     """Times [s] at which n_c reached <= ``lo`` having been >= ``hi`` within ``window`` s
     before (the first such sample of each collapse)."""
     w = max(1, int(round(window / DT)))
@@ -84,7 +93,7 @@ def nc_collapses(t: np.ndarray, n_c: np.ndarray, hi: float, lo: float,
     for i in np.flatnonzero(n_c <= lo):
         if i == 0 or n_c[i - 1] <= lo:
             continue
-        if np.max(n_c[max(0, i - w):i]) >= hi and t[i] > last + window:
+        if np.max(n_c[max(0, i - w) : i]) >= hi and t[i] > last + window:
             out.append(t[i])
             last = t[i]
     return np.array(out) if n else np.empty(0)
@@ -102,8 +111,11 @@ def found(seeds: int) -> bool:
     p = load_params("stochastic_cycles")[0]
     classes, freqs = [], []
     conf = total = 0
-    hits = {"n_c >= 3 to <= 1 within 0.1 s": [0, 0], "n_c to 0 from >= 1": [0, 0],
-            "every n_c fall": [0, 0]}
+    hits = {
+        "n_c >= 3 to <= 1 within 0.1 s": [0, 0],
+        "n_c to 0 from >= 1": [0, 0],
+        "every n_c fall": [0, 0],
+    }
     t0 = time.perf_counter()
     for k in range(seeds):
         t, sig = kernel_segment(p, 1000 + k, 20.0)
@@ -116,39 +128,60 @@ def found(seeds: int) -> bool:
         falls = nc_falls(tt, nc)
         # a slip is confirmed when n_c fell during its fall (+- one sample)
         start = sl.times - sl.fall_times - DT
-        ok = np.array([np.any((falls >= a - 1e-9) & (falls <= b + DT + 1e-9))
-                       for a, b in zip(start, sl.times)], dtype=bool)
+        ok = np.array(
+            [
+                np.any((falls >= a - 1e-9) & (falls <= b + DT + 1e-9))
+                for a, b in zip(start, sl.times)
+            ],
+            dtype=bool,
+        )
         conf += int(ok.sum())
         total += sl.count
-        for name, ev in (("n_c >= 3 to <= 1 within 0.1 s", nc_collapses(tt, nc, 3, 1)),
-                         ("n_c to 0 from >= 1", nc_collapses(tt, nc, 1, 0, window=DT)),
-                         ("every n_c fall", falls)):
+        for name, ev in (
+            ("n_c >= 3 to <= 1 within 0.1 s", nc_collapses(tt, nc, 3, 1)),
+            ("n_c to 0 from >= 1", nc_collapses(tt, nc, 1, 0, window=DT)),
+            ("every n_c fall", falls),
+        ):
             hits[name][0] += int(near(ev, sl.times, 0.1 + DT).sum())
             hits[name][1] += ev.size
     n_lf = sum(c == LF for c in classes)
     f = np.array(freqs)
-    print(f"default node (config/stochastic_cycles.yaml), {seeds} seeds x 20 s: "
-          f"load_and_fail {n_lf}/{seeds} ({100 * n_lf / seeds:.0f} %, 95 % lower bound "
-          f"{100 * (1 - upper95(seeds - n_lf, seeds)):.1f} %; others "
-          f"{sorted({str(c) for c in classes if c != LF})}); slip frequency "
-          f"{f.mean():.2f} Hz (5-95 % {np.percentile(f, 5):.2f}-{np.percentile(f, 95):.2f}) "
-          f"[{time.perf_counter() - t0:.1f} s]")
-    print(f"  slips confirmed by an n_c fall during the drop: {conf}/{total} "
-          f"({100 * conf / max(1, total):.1f} %; the rest: frictional slippage, no rupture)")
+    print(
+        f"default node (config/stochastic_cycles.yaml), {seeds} seeds x 20 s: "
+        f"load_and_fail {n_lf}/{seeds} ({100 * n_lf / seeds:.0f} %, 95 % lower bound "
+        f"{100 * (1 - upper95(seeds - n_lf, seeds)):.1f} %; others "
+        f"{sorted({str(c) for c in classes if c != LF})}); slip frequency "
+        f"{f.mean():.2f} Hz (5-95 % {np.percentile(f, 5):.2f}-{np.percentile(f, 95):.2f}) "
+        f"[{time.perf_counter() - t0:.1f} s]"
+    )
+    print(
+        f"  slips confirmed by an n_c fall during the drop: {conf}/{total} "
+        f"({100 * conf / max(1, total):.1f} %; the rest: frictional slippage, no rupture)"
+    )
     for name, (h, n) in hits.items():
-        print(f"  n_c rule '{name}': {n} events, {h} at a detected slip (+-0.1 s): "
-              f"{100 * h / max(1, n):.1f} %")
+        print(
+            f"  n_c rule '{name}': {n} events, {h} at a detected slip (+-0.1 s): "
+            f"{100 * h / max(1, n):.1f} %"
+        )
     coll = hits["n_c >= 3 to <= 1 within 0.1 s"]
-    return (n_lf >= 0.95 * seeds and conf >= 0.9 * total
-            and coll[0] >= 0.95 * coll[1])
+    return n_lf >= 0.95 * seeds and conf >= 0.9 * total and coll[0] >= 0.95 * coll[1]
 
 
 # -- synthetic sawtooth --------------------------------------------------------------------------
 
-def sawtooth(rng: np.random.Generator, seconds: float, *, regular: bool, noise: str,
-             snr: float, smooth: int = 1):
+
+def sawtooth(
+    rng: np.random.Generator,
+    seconds: float,
+    *,
+    regular: bool,
+    noise: str,
+    snr: float,
+    smooth: int = 1,
+):
     """(t, traction [N], true slip times [s], their drops [N], the slip definition's
-    threshold [N]: 0.2 of the noiseless load's 5-95 % range): loading at ~20 pN/s with intervals of mean
+    threshold [N]: 0.2 of the noiseless load's 5-95 % range):
+    loading at ~20 pN/s with intervals of mean
     0.7 s (gamma, CV 0.5; exactly 0.7 s when ``regular``), each slip releasing 40-100 % of
     the load (80 % when regular), plus noise of std mean drop / ``snr`` (white, or red with
     a 0.1 s correlation time); ``smooth`` > 1: a moving average over that many samples (a
@@ -164,7 +197,7 @@ def sawtooth(rng: np.random.Generator, seconds: float, *, regular: bool, noise: 
         m = max(2, int(round(gap / DT)))
         r = rate if regular else rate * rng.uniform(0.7, 1.3)
         seg = L + r * DT * np.arange(1, m + 1)
-        load[k:k + m] = seg[: n - k]
+        load[k : k + m] = seg[: n - k]
         k += m
         frac = 0.8 if regular else rng.uniform(0.4, 1.0)
         L = seg[-1] * (1 - frac)
@@ -174,29 +207,34 @@ def sawtooth(rng: np.random.Generator, seconds: float, *, regular: bool, noise: 
     typical = 0.8 * 0.7 * rate if regular else 0.7 * 0.7 * rate
     sd = typical / snr
     lo, hi = np.percentile(load, [5.0, 95.0])
-    eps = (rng.standard_normal(n) if noise == "white"
-           else red_noise(n, 0.1, DT, rng))
+    eps = rng.standard_normal(n) if noise == "white" else red_noise(n, 0.1, DT, rng)
     v = -(load + sd * eps)
     if smooth > 1:  # causal: the value at t[j] averages the samples up to j
         v = np.convolve(v, np.ones(smooth) / smooth, mode="valid")
-        t = t[smooth - 1:]
+        t = t[smooth - 1 :]
     return t, v, np.array(slips), np.array(drops), 0.2 * (hi - lo)
 
 
 def synthetic(runs: int, rng: np.random.Generator) -> bool:
     rule = Rule()
-    no_step = Rule(min_slips=10 ** 9)  # the rule without the load-and-fail step
+    no_step = Rule(min_slips=10**9)  # the rule without the load-and-fail step
     p = load_params("stochastic_cycles")[0]
     ok = True
     print(f"synthetic sawtooth + noise, {runs} x 20 s each (slips known):")
-    for regular, noise, snr, smooth in ((False, "white", 20, 1), (False, "red", 20, 1),
-                                        (False, "white", 20, 3), (False, "white", 10, 1),
-                                        (False, "red", 10, 1), (True, "white", 20, 1)):
+    for regular, noise, snr, smooth in (
+        (False, "white", 20, 1),
+        (False, "red", 20, 1),
+        (False, "white", 20, 3),
+        (False, "white", 10, 1),
+        (False, "red", 10, 1),
+        (True, "white", 20, 1),
+    ):
         rec_hits = prec_hits = n_true = n_det = n_lf = n_sus_old = big_hits = n_big = 0
         dt_err = []
         for _ in range(runs):
-            t, v, true, drops, threshold = sawtooth(rng, 20.0, regular=regular, noise=noise,
-                                                    snr=snr, smooth=smooth)
+            t, v, true, drops, threshold = sawtooth(
+                rng, 20.0, regular=regular, noise=noise, snr=snr, smooth=smooth
+            )
             sig = {"x_c": v / (2 * p.kappa_c), "traction": v}  # x_c: any; n_c = 2
             seg = analyse(t, sig, p, model=None, predict_=False)
             n_lf += seg.observed_class == LF
@@ -217,33 +255,45 @@ def synthetic(runs: int, rng: np.random.Generator) -> bool:
             n_det += det.size
             if det.size and true.size:
                 j = np.clip(np.searchsorted(true, det), 1, true.size - 1)
-                err = np.where(np.abs(true[j] - det) < np.abs(true[j - 1] - det),
-                               det - true[j], det - true[j - 1])
+                err = np.where(
+                    np.abs(true[j] - det) < np.abs(true[j - 1] - det),
+                    det - true[j],
+                    det - true[j - 1],
+                )
                 dt_err += list(err[np.abs(err) <= tol])
-        name = (f"{'regular' if regular else 'irregular'}, {noise} noise, drop/noise {snr}"
-                + (f", {smooth}-sample average" if smooth > 1 else ""))
+        name = f"{'regular' if regular else 'irregular'}, {noise} noise, drop/noise {snr}" + (
+            f", {smooth}-sample average" if smooth > 1 else ""
+        )
         rec_ = rec_hits / max(1, n_true)
         rec_big = big_hits / max(1, n_big)
         prec = prec_hits / max(1, n_det)
-        extra = (f"; without the load-and-fail step: sustained_oscillation {n_sus_old}/{runs}"
-                 if regular else "")
-        print(f"  {name:52s} load_and_fail {n_lf}/{runs}; recall {100 * rec_big:.1f} % of the "
-              f"drops >= 0.2 of the load range ({100 * rec_:.1f} % of all), precision "
-              f"{100 * prec:.1f} %, time error {1e3 * np.mean(np.abs(dt_err)) if dt_err else 0:.1f}"
-              f" ms{extra}")
+        extra = (
+            f"; without the load-and-fail step: sustained_oscillation {n_sus_old}/{runs}"
+            if regular
+            else ""
+        )
+        print(
+            f"  {name:52s} load_and_fail {n_lf}/{runs}; recall {100 * rec_big:.1f} % of the "
+            f"drops >= 0.2 of the load range ({100 * rec_:.1f} % of all), precision "
+            f"{100 * prec:.1f} %, time error {1e3 * np.mean(np.abs(dt_err)) if dt_err else 0:.1f}"
+            f" ms{extra}"
+        )
         if snr >= 20:  # the detection limit: drops of >= ~9 white-noise sd (z = 6 on diff)
             ok &= n_lf >= 0.95 * runs and rec_big >= 0.95 and prec >= 0.95
     # the detector alone on a clean regular sawtooth: every slip, exactly
     t, v, true, _, _ = sawtooth(rng, 20.0, regular=True, noise="white", snr=1e9)
     sl = detect_slips(t, v, rule)
     exact = sl.count == true.size and np.allclose(sl.times, true, atol=1e-9)
-    print(f"  clean regular sawtooth: {sl.count} of {true.size} slips, at the true times: "
-          f"{exact}; frequency {sl.frequency_hz:.4g} Hz (1 / 0.7 s = {1 / 0.7:.4g}), "
-          f"period CV {sl.period_cv:.2g}")
+    print(
+        f"  clean regular sawtooth: {sl.count} of {true.size} slips, at the true times: "
+        f"{exact}; frequency {sl.frequency_hz:.4g} Hz (1 / 0.7 s = {1 / 0.7:.4g}), "
+        f"period CV {sl.period_cv:.2g}"
+    )
     return bool(ok and exact)
 
 
 # -- not found -------------------------------------------------------------------------------------
+
 
 def upper95(k: int, n: int) -> float:
     """One-sided 95 % upper bound of a rate seen k times in n (Clopper-Pearson)."""
@@ -252,8 +302,7 @@ def upper95(k: int, n: int) -> float:
     return 1.0 if k >= n else float(beta.ppf(0.95, k + 1, n - k))
 
 
-def not_found(seeds: int, fp_seeds: int, runs: int, rng: np.random.Generator,
-              quick: bool) -> bool:
+def not_found(seeds: int, fp_seeds: int, runs: int, rng: np.random.Generator, quick: bool) -> bool:
     ok = True
     P = Params()
     n = int(20.0 / DT)
@@ -268,17 +317,23 @@ def not_found(seeds: int, fp_seeds: int, runs: int, rng: np.random.Generator,
         total += c
         print(f"red noise tau = {tau:g} s, {runs} x 20 s: load_and_fail {c}/{runs}")
         ok &= c <= 0.02 * runs
-    print(f"  red noise in all: {total}/{4 * runs} (95 % upper bound "
-          f"{100 * upper95(total, 4 * runs):.1f} %)")
-    for name, p, m in (("Table 1 (N_c = 10, v_u = v0)", Params(N_c=10, v_u=P.v0), fp_seeds),
-                       ("N_c = 4, v_u = 2 v0", Params(N_c=4, v_u=2 * P.v0), seeds),
-                       ("N_c = 30, v_u = 0.1 um/s", Params(N_c=30, v_u=0.1e-6), seeds)):
+    print(
+        f"  red noise in all: {total}/{4 * runs} (95 % upper bound "
+        f"{100 * upper95(total, 4 * runs):.1f} %)"
+    )
+    for name, p, m in (
+        ("Table 1 (N_c = 10, v_u = v0)", Params(N_c=10, v_u=P.v0), fp_seeds),
+        ("N_c = 4, v_u = 2 v0", Params(N_c=4, v_u=2 * P.v0), seeds),
+        ("N_c = 30, v_u = 0.1 um/s", Params(N_c=30, v_u=0.1e-6), seeds),
+    ):
         t0 = time.perf_counter()
         cls = [analyse(*kernel_segment(p, 2000 + k, 20.0), p).observed_class for k in range(m)]
         c = sum(x == LF for x in cls)
-        print(f"stochastic kernel, {name}, {m} seeds x 20 s: load_and_fail {c}/{m} (95 % upper "
-              f"bound {100 * upper95(c, m):.1f} %; classes {sorted({str(x) for x in cls})}) "
-              f"[{time.perf_counter() - t0:.1f} s]")
+        print(
+            f"stochastic kernel, {name}, {m} seeds x 20 s: load_and_fail {c}/{m} (95 % upper "
+            f"bound {100 * upper95(c, m):.1f} %; classes {sorted({str(x) for x in cls})}) "
+            f"[{time.perf_counter() - t0:.1f} s]"
+        )
         ok &= c <= 0.02 * m
     ok &= _mean_field(runs, rng, quick)
     return ok
@@ -296,10 +351,16 @@ def _mean_field(runs: int, rng: np.random.Generator, quick: bool) -> bool:
     c = 0
     for a, b in windows:
         m = (s.t > a) & (s.t <= b)
-        c += analyse(s.t[m] - a, {r: v[m] for r, v in sig_all.items()}, p,
-                     model="meanfield").observed_class == LF
-    print(f"mean-field limit cycle (config/meanfield_limit_cycle.yaml), {len(windows)} windows "
-          f"of 20 s: load_and_fail {c}/{len(windows)} [{time.perf_counter() - t0:.1f} s]")
+        c += (
+            analyse(
+                s.t[m] - a, {r: v[m] for r, v in sig_all.items()}, p, model="meanfield"
+            ).observed_class
+            == LF
+        )
+    print(
+        f"mean-field limit cycle (config/meanfield_limit_cycle.yaml), {len(windows)} windows "
+        f"of 20 s: load_and_fail {c}/{len(windows)} [{time.perf_counter() - t0:.1f} s]"
+    )
     ok = c == 0
     m = (s.t > 0) & (s.t <= 20.0)
     for snr in (10.0, 1.0):
@@ -310,13 +371,16 @@ def _mean_field(runs: int, rng: np.random.Generator, quick: bool) -> bool:
                 v = v[m]
                 sig[r] = v + np.std(v) / np.sqrt(snr) * rng.standard_normal(v.size)
             c += analyse(s.t[m], sig, p, model="meanfield").observed_class == LF
-        print(f"mean-field limit cycle + white noise at power SNR {snr:g}, {runs} x 20 s: "
-              f"load_and_fail {c}/{runs}")
+        print(
+            f"mean-field limit cycle + white noise at power SNR {snr:g}, {runs} x 20 s: "
+            f"load_and_fail {c}/{runs}"
+        )
         ok &= c <= 0.02 * runs
     return ok
 
 
-# -- the ensemble, the population theory ------------------------------------------------------------
+# -- the ensemble, the population theory -----------------------------------------------
+
 
 def ensemble(seeds: int) -> None:
     p = load_params("stochastic_cycles")[0]
@@ -325,15 +389,24 @@ def ensemble(seeds: int) -> None:
         t0 = time.perf_counter()
         seg = analyse(t, sig, p, ensemble=True, ensemble_budget_s=60.0)
         ens = seg.predicted_stochastic
-        print(f"ensemble of a {seconds:g} s default segment: {ens['runs_finished']} runs in "
-              f"{ens['wall_time_s']:.2f} s (analysis with it {time.perf_counter() - t0:.2f} s)")
+        print(
+            f"ensemble of a {seconds:g} s default segment: {ens['runs_finished']} runs in "
+            f"{ens['wall_time_s']:.2f} s (analysis with it {time.perf_counter() - t0:.2f} s)"
+        )
     agree = 0
     for k in range(seeds):
-        seg = analyse(*kernel_segment(p, 4000 + k, 20.0), p, seed=4000 + k, ensemble=True,
-                      ensemble_budget_s=60.0)
+        seg = analyse(
+            *kernel_segment(p, 4000 + k, 20.0),
+            p,
+            seed=4000 + k,
+            ensemble=True,
+            ensemble_budget_s=60.0,
+        )
         agree += bool(seg.agrees_stochastic)
-    print(f"default node, {seeds} seeds x 20 s (each with its own ensemble): "
-          f"agrees_stochastic {agree}/{seeds} (95 % expected)")
+    print(
+        f"default node, {seeds} seeds x 20 s (each with its own ensemble): "
+        f"agrees_stochastic {agree}/{seeds} (95 % expected)"
+    )
     _false_disagreement(p, 120)
 
 
@@ -345,8 +418,14 @@ def _false_disagreement(p: Params, sessions: int) -> None:
     vals = []
     for k in range(sessions):
         seg = analyse(*kernel_segment(p, 9000 + k, 20.0), p, predict_=False)
-        vals.append([seg.stats["n_m"].mean, seg.stats["n_c"].mean, seg.stats["traction"].mean,
-                     seg.slips.frequency_hz])
+        vals.append(
+            [
+                seg.stats["n_m"].mean,
+                seg.stats["n_c"].mean,
+                seg.stats["traction"].mean,
+                seg.slips.frequency_hz,
+            ]
+        )
     V = np.array(vals)
     rng = np.random.default_rng(1)
     level = 1 - FALSE_DISAGREEMENT / V.shape[1]
@@ -361,9 +440,11 @@ def _false_disagreement(p: Params, sessions: int) -> None:
                 if not lo <= obs[q] <= hi:
                     bad += 1
                     break
-        print(f"  false disagreement of a kernel session with an ensemble of {n} runs "
-              f"(resampling {sessions} sessions): {100 * bad / draws:.1f} % (nominal "
-              f"{100 * FALSE_DISAGREEMENT:.0f} %)")
+        print(
+            f"  false disagreement of a kernel session with an ensemble of {n} runs "
+            f"(resampling {sessions} sessions): {100 * bad / draws:.1f} % (nominal "
+            f"{100 * FALSE_DISAGREEMENT:.0f} %)"
+        )
 
 
 def population(seeds: int) -> None:
@@ -374,10 +455,12 @@ def population(seeds: int) -> None:
         return
     P = Params()
     slow = dict(omega_a=5.0, omega_d0=5.0)
-    points = (("Table 1 N_c = 10, v_u = v0", Params(N_c=10, v_u=P.v0)),
-              ("Table 1 N_c = 4, v_u = 2 v0", Params(N_c=4, v_u=2 * P.v0)),
-              ("slow motors N_c = 10, v_u = 0.5 um/s", Params(N_c=10, v_u=0.5e-6, **slow)),
-              ("node default", load_params("stochastic_cycles")[0]))
+    points = (
+        ("Table 1 N_c = 10, v_u = v0", Params(N_c=10, v_u=P.v0)),
+        ("Table 1 N_c = 4, v_u = 2 v0", Params(N_c=4, v_u=2 * P.v0)),
+        ("slow motors N_c = 10, v_u = 0.5 um/s", Params(N_c=10, v_u=0.5e-6, **slow)),
+        ("node default", load_params("stochastic_cycles")[0]),
+    )
     worst = {q: 0.0 for q in pop.S1_DEVIATION}
     for name, p in points:
         pred, why = pop.predict_population(p)
@@ -392,28 +475,45 @@ def population(seeds: int) -> None:
             rel, se = m.mean() / fp[q] - 1, m.std(ddof=1) / np.sqrt(m.size) / abs(fp[q])
             worst[q] = max(worst[q], abs(rel) + 2 * se)
             parts.append(f"{q} {100 * rel:+.1f} +- {100 * se:.1f} %")
-        print(f"kernel (s = 1, 8 x 60 s) vs population at {name} (phase {pred['phase']}): "
-              + ", ".join(parts))
-    print("population: largest |deviation| + 2 SE at s = 1: "
-          + ", ".join(f"{q} {100 * v:.1f} %" for q, v in worst.items())
-          + f" (S1_DEVIATION in use: {pop.S1_DEVIATION})")
+        print(
+            f"kernel (s = 1, 8 x 60 s) vs population at {name} (phase {pred['phase']}): "
+            + ", ".join(parts)
+        )
+    print(
+        "population: largest |deviation| + 2 SE at s = 1: "
+        + ", ".join(f"{q} {100 * v:.1f} %" for q, v in worst.items())
+        + f" (S1_DEVIATION in use: {pop.S1_DEVIATION})"
+    )
     p = load_params("stochastic_cycles")[0]
-    agree = sum(bool(analyse(*kernel_segment(p, 6000 + k, 20.0), p, seed=6000 + k)
-                     .agrees_population) for k in range(seeds))
+    agree = sum(
+        bool(analyse(*kernel_segment(p, 6000 + k, 20.0), p, seed=6000 + k).agrees_population)
+        for k in range(seeds)
+    )
     print(f"default node, {seeds} seeds x 20 s: agrees_population {agree}/{seeds}")
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", type=int, default=40,
-                    help="kernel seeds of the default node and the paper's points (>= 20)")
-    ap.add_argument("--fp-seeds", type=int, default=100,
-                    help="kernel seeds of the Table 1 sessions (false positives)")
+    ap.add_argument(
+        "--seeds",
+        type=int,
+        default=40,
+        help="kernel seeds of the default node and the paper's points (>= 20)",
+    )
+    ap.add_argument(
+        "--fp-seeds",
+        type=int,
+        default=100,
+        help="kernel seeds of the Table 1 sessions (false positives)",
+    )
     ap.add_argument("--runs", type=int, default=50, help="noise realisations per case")
     ap.add_argument("--seed", type=int, default=0, help="of the synthetic noise")
     ap.add_argument("--quick", action="store_true", help="fewer realisations (a smoke run)")
-    ap.add_argument("--population", action="store_true",
-                    help="also measure the population theory against the kernel")
+    ap.add_argument(
+        "--population",
+        action="store_true",
+        help="also measure the population theory against the kernel",
+    )
     a = ap.parse_args(argv)
     rng = np.random.default_rng(a.seed)
     runs = 10 if a.quick else a.runs
@@ -425,8 +525,10 @@ def main(argv: list[str] | None = None) -> int:
     ensemble(max(4, seeds // 2))
     if a.population:
         population(max(4, seeds // 2))
-    print(f"SUMMARY load_and_fail rates: {'PASS' if ok else 'FAIL'} "
-          f"[{time.perf_counter() - t0:.0f} s]")
+    print(
+        f"SUMMARY load_and_fail rates: {'PASS' if ok else 'FAIL'} "
+        f"[{time.perf_counter() - t0:.0f} s]"
+    )
     return 0 if ok else 1
 
 

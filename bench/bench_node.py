@@ -32,6 +32,7 @@ import time
 from pathlib import Path
 
 from ros_bench_env import REPO, adopt, loopback_env
+
 TOPICS = ("n_m", "n_c", "x_c", "y", "substrate_displacement", "traction")
 CLK = os.sysconf("SC_CLK_TCK")
 
@@ -39,6 +40,7 @@ CLK = os.sysconf("SC_CLK_TCK")
 # ---------------------------------------------------------------------------------------------
 # the bare publisher (child process)
 # ---------------------------------------------------------------------------------------------
+
 
 def bare_main(rate: float) -> int:
     import rclpy
@@ -73,8 +75,7 @@ def bare_main(rate: float) -> int:
             m.wrench.force.x = -v * 1e-15
             traction.publish(m)
 
-    node.create_timer(1.0 / min(100.0, rate), tick,
-                      clock=Clock(clock_type=ClockType.STEADY_TIME))
+    node.create_timer(1.0 / min(100.0, rate), tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
     print("READY", flush=True)
     try:
         rclpy.spin(node)
@@ -89,6 +90,7 @@ def bare_main(rate: float) -> int:
 # ---------------------------------------------------------------------------------------------
 # helpers
 # ---------------------------------------------------------------------------------------------
+
 
 def tree_cpu_s(pid: int) -> float:
     """utime + stime [s] of ``pid`` and its descendants."""
@@ -140,7 +142,7 @@ class Monitor:
 
         qos = QoSProfile(depth=int(max(10, rate)), reliability=ReliabilityPolicy.RELIABLE)
         for name in ("traction",):  # one topic each: a Python subscriber of 12 streams at
-            topic = f"{ns}/{name}"   # 1000 Hz would be the bottleneck, not the publishers
+            topic = f"{ns}/{name}"  # 1000 Hz would be the bottleneck, not the publishers
             self.counts[topic] = 0
 
             def cb(_raw, topic=topic):
@@ -187,8 +189,9 @@ class Monitor:
 
         cli = self.node.create_client(SetParameters, f"{node}/set_parameters")
         self.spin_until(cli.service_is_ready, 20, "parameter service")
-        fut = cli.call_async(SetParameters.Request(
-            parameters=[Parameter(name, value=value).to_parameter_msg()]))
+        fut = cli.call_async(
+            SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+        )
         self.spin_until(fut.done, 20, "set_parameters")
         self.node.destroy_client(cli)
         res = fut.result().results[0]
@@ -202,8 +205,14 @@ class Monitor:
 
 
 def start(args: list[str], env: dict) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable] + args, env=env, cwd=str(REPO),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable] + args,
+        env=env,
+        cwd=str(REPO),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def stop(proc: subprocess.Popen) -> int:
@@ -229,34 +238,67 @@ def check_recording(bag_dir: Path, rate: float) -> tuple[bool, str]:
     n = {name: len(b[name]) for name in TOPICS}
     even = np.all(np.diff(b["traction"].log_time_ns) == period)
     ok = b.recovery.complete and even and len(set(n.values())) == 1
-    return bool(ok), (f"{n['traction']} samples x 6 topics, "
-                      f"{'evenly spaced' if even else 'GAPS'}, "
-                      f"{'complete' if b.recovery.complete else 'TRUNCATED'}")
+    return bool(ok), (
+        f"{n['traction']} samples x 6 topics, "
+        f"{'evenly spaced' if even else 'GAPS'}, "
+        f"{'complete' if b.recovery.complete else 'TRUNCATED'}"
+    )
 
 
 # ---------------------------------------------------------------------------------------------
 
+
 def run_pair(mon: Monitor, env: dict, rate: float, window: float, tmp: Path) -> dict:
     rec_dir = tmp / f"rec_{int(rate)}"
     rec_dir.mkdir()
-    node = start(["-m", "mc_ros.ros.node", "--ros-args", "-r", "__ns:=/bench_node",
-                  "-p", f"publish_rate:={rate}", "-p", "record:=true",
-                  "-p", f"record_dir:={rec_dir}"], env)
-    bare = start([str(Path(__file__).resolve()), "--bare", str(rate), "--ros-args",
-                  "-r", "__ns:=/bench_bare"], env)
+    node = start(
+        [
+            "-m",
+            "mc_ros.ros.node",
+            "--ros-args",
+            "-r",
+            "__ns:=/bench_node",
+            "-p",
+            f"publish_rate:={rate}",
+            "-p",
+            "record:=true",
+            "-p",
+            f"record_dir:={rec_dir}",
+        ],
+        env,
+    )
+    bare = start(
+        [
+            str(Path(__file__).resolve()),
+            "--bare",
+            str(rate),
+            "--ros-args",
+            "-r",
+            "__ns:=/bench_bare",
+        ],
+        env,
+    )
     try:
         mon.subscribe_streams("/bench_node", rate)
         mon.subscribe_streams("/bench_bare", rate)
-        mon.spin_until(lambda: mon.count("/bench_node/traction") > rate
-                       and mon.count("/bench_bare/traction") > rate, 60, "both streams")
+        mon.spin_until(
+            lambda: (
+                mon.count("/bench_node/traction") > rate
+                and mon.count("/bench_bare/traction") > rate
+            ),
+            60,
+            "both streams",
+        )
         mon.spin_for(2.0)  # settle (discovery bursts, first chunk)
         c0 = {k: mon.count(f"/{k}/traction") for k in ("bench_node", "bench_bare")}
         cpu0 = {"node": tree_cpu_s(node.pid), "bare": tree_cpu_s(bare.pid)}
         t0 = time.monotonic()
         mon.spin_for(window)
         dt = time.monotonic() - t0
-        cpu = {"node": (tree_cpu_s(node.pid) - cpu0["node"]) / dt,
-               "bare": (tree_cpu_s(bare.pid) - cpu0["bare"]) / dt}
+        cpu = {
+            "node": (tree_cpu_s(node.pid) - cpu0["node"]) / dt,
+            "bare": (tree_cpu_s(bare.pid) - cpu0["bare"]) / dt,
+        }
         rates = {k: (mon.count(f"/{k}/traction") - c0[k]) / dt for k in c0}
         d = mon.next_diag("/bench_node/sim_node")
     finally:
@@ -264,20 +306,40 @@ def run_pair(mon: Monitor, env: dict, rate: float, window: float, tmp: Path) -> 
         rc_node, rc_bare = stop(node), stop(bare)
     ok_rec, rec_text = check_recording(rec_dir, rate)
     return {
-        "rate": rate, "cpu_node": cpu["node"], "cpu_bare": cpu["bare"],
-        "rate_node": rates["bench_node"], "rate_bare": rates["bench_bare"],
-        "jitter_p50": float(d["tick_jitter_p50_s"]), "jitter_p99": float(d["tick_jitter_p99_s"]),
-        "overruns": int(d["overruns"]), "achieved": d["achieved_real_time_factor"],
-        "recording_ok": ok_rec, "recording": rec_text, "rc": (rc_node, rc_bare),
+        "rate": rate,
+        "cpu_node": cpu["node"],
+        "cpu_bare": cpu["bare"],
+        "rate_node": rates["bench_node"],
+        "rate_bare": rates["bench_bare"],
+        "jitter_p50": float(d["tick_jitter_p50_s"]),
+        "jitter_p99": float(d["tick_jitter_p99_s"]),
+        "overruns": int(d["overruns"]),
+        "achieved": d["achieved_real_time_factor"],
+        "recording_ok": ok_rec,
+        "recording": rec_text,
+        "rc": (rc_node, rc_bare),
     }
 
 
 def sweep(mon: Monitor, env: dict, tmp: Path, factors, rate: float = 200.0) -> float:
     rec_dir = tmp / "rec_sweep"
     rec_dir.mkdir()
-    node = start(["-m", "mc_ros.ros.node", "--ros-args", "-r", "__ns:=/bench_sweep",
-                  "-p", f"publish_rate:={rate}", "-p", "record:=true",
-                  "-p", f"record_dir:={rec_dir}"], env)
+    node = start(
+        [
+            "-m",
+            "mc_ros.ros.node",
+            "--ros-args",
+            "-r",
+            "__ns:=/bench_sweep",
+            "-p",
+            f"publish_rate:={rate}",
+            "-p",
+            "record:=true",
+            "-p",
+            f"record_dir:={rec_dir}",
+        ],
+        env,
+    )
     name = "/bench_sweep/sim_node"
     best = 0.0
     try:
@@ -291,8 +353,11 @@ def sweep(mon: Monitor, env: dict, tmp: Path, factors, rate: float = 200.0) -> f
             achieved = min(float(v["achieved_real_time_factor"] or 0) for v in vals)
             overruns = int(vals[-1]["overruns"]) - before
             ok = achieved >= 0.97 * f and overruns == 0
-            print(f"  real_time_factor {f:g}: achieved {achieved:.4g}, {overruns} overruns "
-                  f"-> {'sustained' if ok else 'NOT sustained'}", flush=True)
+            print(
+                f"  real_time_factor {f:g}: achieved {achieved:.4g}, {overruns} overruns "
+                f"-> {'sustained' if ok else 'NOT sustained'}",
+                flush=True,
+            )
             if not ok:
                 break
             best = float(f)
@@ -310,8 +375,9 @@ def main(argv=None) -> int:
     ap.add_argument("--window", type=float, default=10.0, help="measurement window [s]")
     ap.add_argument("--rates", type=float, nargs="+", default=[200.0, 1000.0])
     ap.add_argument("--no-sweep", action="store_true", help="skip the real_time_factor sweep")
-    ap.add_argument("--factors", type=float, nargs="+",
-                    default=[1, 2, 5, 10, 20, 50, 100, 200, 500, 1000])
+    ap.add_argument(
+        "--factors", type=float, nargs="+", default=[1, 2, 5, 10, 20, 50, 100, 200, 500, 1000]
+    )
     a = ap.parse_args(argv)
 
     env = loopback_env()
@@ -326,13 +392,15 @@ def main(argv=None) -> int:
             for rate in a.rates:
                 r = run_pair(mon, env, rate, a.window, Path(tmp))
                 results.append(r)
-                print(f"{rate:g} Hz, recording on: sim_node {100 * r['cpu_node']:.1f} % of a core, "
-                      f"{r['rate_node']:.1f} msg/s; bare publisher {100 * r['cpu_bare']:.1f} %, "
-                      f"{r['rate_bare']:.1f} msg/s; ratio {r['cpu_node'] / r['cpu_bare']:.2f}; "
-                      f"tick jitter p50 {1e3 * r['jitter_p50']:.2f} ms, p99 "
-                      f"{1e3 * r['jitter_p99']:.2f} ms; overruns {r['overruns']}; achieved "
-                      f"real_time_factor {r['achieved']}; recording: {r['recording']}",
-                      flush=True)
+                print(
+                    f"{rate:g} Hz, recording on: sim_node {100 * r['cpu_node']:.1f} % of a core, "
+                    f"{r['rate_node']:.1f} msg/s; bare publisher {100 * r['cpu_bare']:.1f} %, "
+                    f"{r['rate_bare']:.1f} msg/s; ratio {r['cpu_node'] / r['cpu_bare']:.2f}; "
+                    f"tick jitter p50 {1e3 * r['jitter_p50']:.2f} ms, p99 "
+                    f"{1e3 * r['jitter_p99']:.2f} ms; overruns {r['overruns']}; achieved "
+                    f"real_time_factor {r['achieved']}; recording: {r['recording']}",
+                    flush=True,
+                )
             if not a.no_sweep:
                 print("real_time_factor sweep (200 Hz, recording on, no subscriber):", flush=True)
                 best = sweep(mon, env, Path(tmp), a.factors)
@@ -343,15 +411,19 @@ def main(argv=None) -> int:
     for r in results:
         ratio = r["cpu_node"] / r["cpu_bare"] if r["cpu_bare"] > 0 else float("inf")
         held = abs(r["rate_node"] - r["rate"]) <= 0.02 * r["rate"]
-        parts.append(f"{r['rate']:g} Hz: node {100 * r['cpu_node']:.1f}% vs bare "
-                     f"{100 * r['cpu_bare']:.1f}% cpu (x{ratio:.2f}), {r['rate_node']:.0f} Hz "
-                     f"achieved, jitter p50/p99 {1e3 * r['jitter_p50']:.2f}/"
-                     f"{1e3 * r['jitter_p99']:.2f} ms, recording "
-                     f"{'complete' if r['recording_ok'] else 'INCOMPLETE'}")
+        parts.append(
+            f"{r['rate']:g} Hz: node {100 * r['cpu_node']:.1f}% vs bare "
+            f"{100 * r['cpu_bare']:.1f}% cpu (x{ratio:.2f}), {r['rate_node']:.0f} Hz "
+            f"achieved, jitter p50/p99 {1e3 * r['jitter_p50']:.2f}/"
+            f"{1e3 * r['jitter_p99']:.2f} ms, recording "
+            f"{'complete' if r['recording_ok'] else 'INCOMPLETE'}"
+        )
         if r["rate"] == 1000.0:
             ok = held and r["recording_ok"] and ratio <= 1.3
-            verdict = (f"bar (1000 Hz: real time, complete recording, cpu <= 1.3 x bare) "
-                       f"{'MET' if ok else 'NOT MET'}")
+            verdict = (
+                f"bar (1000 Hz: real time, complete recording, cpu <= 1.3 x bare) "
+                f"{'MET' if ok else 'NOT MET'}"
+            )
     if best is not None:
         parts.append(f"max sustained real_time_factor {best:g} (200 Hz, recording)")
     print("bench_node: " + "; ".join(parts) + "; " + verdict, flush=True)

@@ -43,8 +43,13 @@ def per_point(p: Params, nc: np.ndarray, vu: np.ndarray) -> np.ndarray:
                 continue
             d = dataclasses.replace(d0, N_c=N_c, v_u=v / d0.v0)
             n_m0 = float(fixed_points.n_m0(d))
-            fp = model.FixedPoint(x_c=-n_m0 * d.f_s / (n_c0 * d.kappa_c), y=d.f_s / d.kappa_m,
-                                  n_m=n_m0, n_c=n_c0, exists=True)
+            fp = model.FixedPoint(
+                x_c=-n_m0 * d.f_s / (n_c0 * d.kappa_c),
+                y=d.f_s / d.kappa_m,
+                n_m=n_m0,
+                n_c=n_c0,
+                exists=True,
+            )
             ev = np.linalg.eigvals(model.jacobian(d, fp))
             out[i, j] = int(model.classify_eigenvalues(ev))
     return out
@@ -65,10 +70,14 @@ def main() -> None:
     tl = time.perf_counter() - t0
     fast = vectorised(p, nc, vu)
     agree = np.mean(fast == base)
-    print(f"grid {args.n} x {args.n} = {args.n ** 2} points; phases agree at {agree:.4%} "
-          "(differences only on boundaries / at N_c*)")
-    print(f"vectorised {tv:.3f} s | per-point loop {tl:.2f} s | ratio {tl / tv:.0f}x | "
-          f"target < 1 s: {'MET' if tv < 1.0 else 'NOT MET'}")
+    print(
+        f"grid {args.n} x {args.n} = {args.n**2} points; phases agree at {agree:.4%} "
+        "(differences only on boundaries / at N_c*)"
+    )
+    print(
+        f"vectorised {tv:.3f} s | per-point loop {tl:.2f} s | ratio {tl / tv:.0f}x | "
+        f"target < 1 s: {'MET' if tv < 1.0 else 'NOT MET'}"
+    )
 
 
 def _timed(f, *a) -> float:

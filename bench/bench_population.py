@@ -28,10 +28,12 @@ from mc_ros.util.progress import Progress  # noqa: E402
 def points() -> dict[str, Params]:
     p0 = Params()
     slow = p0.replace(omega_a=5.0, omega_d0=5.0)
-    return {"table1_Nc10_v0": p0.replace(N_c=10.0, v_u=p0.v0),
-            "table1_Nc4_2v0": p0.replace(N_c=4.0, v_u=2 * p0.v0),
-            "slow_Nc10_0.5um": slow.replace(N_c=10.0, v_u=0.5e-6),
-            "node_default": load_params("stochastic_cycles")[0]}
+    return {
+        "table1_Nc10_v0": p0.replace(N_c=10.0, v_u=p0.v0),
+        "table1_Nc4_2v0": p0.replace(N_c=4.0, v_u=2 * p0.v0),
+        "slow_Nc10_0.5um": slow.replace(N_c=10.0, v_u=0.5e-6),
+        "node_default": load_params("stochastic_cycles")[0],
+    }
 
 
 def bench_points() -> None:
@@ -39,8 +41,10 @@ def bench_points() -> None:
     for name, p in points().items():
         c0, w0 = time.process_time(), time.perf_counter()
         a = P.analyse(p)
-        print(f"  {name:18s} cpu {time.process_time() - c0:.3f} s  wall "
-              f"{time.perf_counter() - w0:.3f} s  phase {a['phase']}")
+        print(
+            f"  {name:18s} cpu {time.process_time() - c0:.3f} s  wall "
+            f"{time.perf_counter() - w0:.3f} s  phase {a['phase']}"
+        )
 
 
 def bench_diagram(n: int, processes: int) -> None:
@@ -48,14 +52,21 @@ def bench_diagram(n: int, processes: int) -> None:
     bar = Progress(n * n, "always", unit="points", digits=0)
     t0 = time.perf_counter()
     try:
-        d = P.phase_diagram(p, np.geomspace(1, 40, n), np.geomspace(0.1, 10, n) * p.v0,
-                            processes=processes, progress=bar.update)
+        d = P.phase_diagram(
+            p,
+            np.geomspace(1, 40, n),
+            np.geomspace(0.1, 10, n) * p.v0,
+            processes=processes,
+            progress=bar.update,
+        )
     finally:
         bar.close()
     dt = time.perf_counter() - t0
     ph, cnt = np.unique(d["phase"].astype(str), return_counts=True)
-    print(f"  {n} x {n} Table 1 diagram on {processes} processes: {dt:.1f} s wall "
-          f"({dt / (n * n):.3f} s a point); phases {dict(zip(ph.tolist(), cnt.tolist()))}")
+    print(
+        f"  {n} x {n} Table 1 diagram on {processes} processes: {dt:.1f} s wall "
+        f"({dt / (n * n):.3f} s a point); phases {dict(zip(ph.tolist(), cnt.tolist()))}"
+    )
 
 
 def main() -> None:

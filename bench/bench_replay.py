@@ -35,6 +35,7 @@ import time
 from pathlib import Path
 
 from ros_bench_env import REPO, loopback_env
+
 FIXTURE = REPO / "test" / "data" / "sim_node_session"
 
 
@@ -61,8 +62,9 @@ def subscriber_main(bag_path: str) -> int:
     stop = []
     signal.signal(signal.SIGINT, lambda *a: stop.append(1))
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("bench_replay_subscriber", enable_rosout=False,
-                             start_parameter_services=False)
+    node = rclpy.create_node(
+        "bench_replay_subscriber", enable_rosout=False, start_parameter_services=False
+    )
     subs = []
     qos = QoSProfile(depth=100000, reliability=ReliabilityPolicy.RELIABLE)
     for name, td in bag.topics.items():
@@ -97,8 +99,19 @@ def subscriber_main(bag_path: str) -> int:
         if [bytes(d) for d in lst] != want:
             ok = False
             problems.append(f"{name}: {len(lst)} of {len(want)}")
-    print(json.dumps({"ok": ok, "received": received, "expected": expected, "first_ns": first,
-                      "last_ns": last, "problems": problems}), flush=True)
+    print(
+        json.dumps(
+            {
+                "ok": ok,
+                "received": received,
+                "expected": expected,
+                "first_ns": first,
+                "last_ns": last,
+                "problems": problems,
+            }
+        ),
+        flush=True,
+    )
     node.destroy_node()
     rclpy.try_shutdown()
     return 0
@@ -115,10 +128,10 @@ def bare_main(bag_path: str) -> int:
 
     plan = build_plan(bag_path)
     rclpy.init()
-    node = rclpy.create_node("bench_replay_bare", enable_rosout=False,
-                             start_parameter_services=False)
-    pubs = [node.create_publisher(t.msg_class, t.out_name, rclpy_qos(t.qos))
-            for t in plan.tracks]
+    node = rclpy.create_node(
+        "bench_replay_bare", enable_rosout=False, start_parameter_services=False
+    )
+    pubs = [node.create_publisher(t.msg_class, t.out_name, rclpy_qos(t.qos)) for t in plan.tracks]
     while any(p.get_subscription_count() < 1 for p in pubs):
         time.sleep(0.01)
     msgs = [(pubs[k].publish, d) for k, d in zip(plan.track_of.tolist(), plan.datas)]
@@ -147,8 +160,14 @@ def bare_main(bag_path: str) -> int:
 # ---------------------------------------------------------------------------------------------
 class Child:
     def __init__(self, argv, env):
-        self.proc = subprocess.Popen([sys.executable] + argv, env=env, cwd=str(REPO),
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.proc = subprocess.Popen(
+            [sys.executable] + argv,
+            env=env,
+            cwd=str(REPO),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
         self.lines: list[str] = []
         self.cond = threading.Condition()
         threading.Thread(target=self._read, daemon=True).start()
@@ -214,8 +233,21 @@ def make_recording(out: Path, seconds: float) -> tuple[int, float]:
 def trial_player(env, bag: Path, rate: float, duration: float) -> dict:
     sub = Child([__file__, "--subscriber", str(bag)], env)
     sub.wait_for(r"^READY")
-    player = Child(["-m", "mc_ros.ros.replay", str(bag), "--rate", repr(rate), "--quiet",
-                    "--progress-period", "0", "--wait-for-subscribers", "1"], env)
+    player = Child(
+        [
+            "-m",
+            "mc_ros.ros.replay",
+            str(bag),
+            "--rate",
+            repr(rate),
+            "--quiet",
+            "--progress-period",
+            "0",
+            "--wait-for-subscribers",
+            "1",
+        ],
+        env,
+    )
     player.proc.wait(timeout=600)
     time.sleep(0.05)
     start = int(player.wait_for(r"start_ns=(\d+)", 5).group(1))
@@ -226,8 +258,15 @@ def trial_player(env, bag: Path, rate: float, duration: float) -> dict:
     last = (verdict["last_ns"] - start) / 1e9 if verdict["last_ns"] else float("inf")
     target = duration / rate
     holds = verdict["ok"] and wall <= 1.05 * target + 0.02
-    return dict(rate=rate, ok=verdict["ok"], holds=holds, wall=wall, last=last,
-                achieved=duration / wall if wall > 0 else float("inf"), verdict=verdict)
+    return dict(
+        rate=rate,
+        ok=verdict["ok"],
+        holds=holds,
+        wall=wall,
+        last=last,
+        achieved=duration / wall if wall > 0 else float("inf"),
+        verdict=verdict,
+    )
 
 
 def trial_bare(env, bag: Path, duration: float) -> dict:
@@ -240,14 +279,19 @@ def trial_bare(env, bag: Path, duration: float) -> dict:
     sub.stop()
     verdict = json.loads(sub.wait_for(r"^\{.*\}$", 30).group(0))
     wall = float(m.group(2))
-    return dict(ok=verdict["ok"], wall=wall, achieved=duration / wall, n=int(m.group(3)),
-                verdict=verdict)
+    return dict(
+        ok=verdict["ok"], wall=wall, achieved=duration / wall, n=int(m.group(3)), verdict=verdict
+    )
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seconds", type=float, default=20.0,
-                    help="recorded time of the bench recording [s] (default 20)")
+    ap.add_argument(
+        "--seconds",
+        type=float,
+        default=20.0,
+        help="recorded time of the bench recording [s] (default 20)",
+    )
     ap.add_argument("--max-rate", type=float, default=200.0)
     ap.add_argument("--subscriber", metavar="BAG", help=argparse.SUPPRESS)
     ap.add_argument("--bare", metavar="BAG", help=argparse.SUPPRESS)
@@ -267,15 +311,20 @@ def main() -> int:
         bag = Path(tmp) / "all_topics_200hz"
         n, duration = make_recording(bag, a.seconds)
         rec_rate = n / duration
-        print(f"recording: {n} messages, {duration:.3f} s at 200 Hz on all topics "
-              f"({rec_rate:.0f} msg/s); ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}", flush=True)
+        print(
+            f"recording: {n} messages, {duration:.3f} s at 200 Hz on all topics "
+            f"({rec_rate:.0f} msg/s); ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}",
+            flush=True,
+        )
 
         def show(r):
-            print(f"  mc_replay --rate {r['rate']:<8g} {'holds' if r['holds'] else 'misses'}: "
-                  f"{'all' if r['ok'] else 'NOT all'} {r['verdict']['received']}/"
-                  f"{r['verdict']['expected']} delivered in order, played in {r['wall']:.3f} s "
-                  f"(target {duration / r['rate']:.3f} s, {r['achieved']:.1f} x real time)",
-                  flush=True)
+            print(
+                f"  mc_replay --rate {r['rate']:<8g} {'holds' if r['holds'] else 'misses'}: "
+                f"{'all' if r['ok'] else 'NOT all'} {r['verdict']['received']}/"
+                f"{r['verdict']['expected']} delivered in order, played in {r['wall']:.3f} s "
+                f"(target {duration / r['rate']:.3f} s, {r['achieved']:.1f} x real time)",
+                flush=True,
+            )
 
         def attempt(rate):
             """A rate holds if it holds once in two tries (other load on a shared machine)."""
@@ -317,22 +366,31 @@ def main() -> int:
         flat = min(flats, key=lambda r: r["wall"])
         bare = min(bares, key=lambda r: r["wall"])
         for r in flats:
-            print(f"  mc_replay --rate 1e6 (flat out): {'all' if r['ok'] else 'NOT all'} "
-                  f"delivered, {r['wall']:.3f} s, {r['achieved']:.1f} x real time "
-                  f"({n / r['wall']:.0f} msg/s)", flush=True)
+            print(
+                f"  mc_replay --rate 1e6 (flat out): {'all' if r['ok'] else 'NOT all'} "
+                f"delivered, {r['wall']:.3f} s, {r['achieved']:.1f} x real time "
+                f"({n / r['wall']:.0f} msg/s)",
+                flush=True,
+            )
         for r in bares:
-            print(f"  bare rclpy publisher loop: {'all' if r['ok'] else 'NOT all'} delivered, "
-                  f"{r['wall']:.3f} s, {r['achieved']:.1f} x real time "
-                  f"({n / r['wall']:.0f} msg/s)", flush=True)
+            print(
+                f"  bare rclpy publisher loop: {'all' if r['ok'] else 'NOT all'} delivered, "
+                f"{r['wall']:.3f} s, {r['achieved']:.1f} x real time "
+                f"({n / r['wall']:.0f} msg/s)",
+                flush=True,
+            )
         all_ok = all(r["ok"] for r in flats + bares)
     best_txt = f"{best:g} x" if best is not None else "none"
     verdict = "MET" if best is not None and best >= 5 else "NOT MET"
-    print(f"bench_replay: highest replay rate delivering every message of a 200 Hz all-topics "
-          f"recording ({n} msgs, {duration:.0f} s) to a reliable subscriber: {best_txt} real time "
-          f"(flat out {flat['achieved']:.1f} x, {n / flat['wall']:.0f} msg/s); bare rclpy "
-          f"publisher loop ceiling {bare['achieved']:.1f} x ({n / bare['wall']:.0f} msg/s); "
-          f"(best of 3 each); target >= 5 x {verdict}"
-          + ("" if all_ok else "; WARNING: a flat-out run lost messages"), flush=True)
+    print(
+        f"bench_replay: highest replay rate delivering every message of a 200 Hz all-topics "
+        f"recording ({n} msgs, {duration:.0f} s) to a reliable subscriber: {best_txt} real time "
+        f"(flat out {flat['achieved']:.1f} x, {n / flat['wall']:.0f} msg/s); bare rclpy "
+        f"publisher loop ceiling {bare['achieved']:.1f} x ({n / bare['wall']:.0f} msg/s); "
+        f"(best of 3 each); target >= 5 x {verdict}"
+        + ("" if all_ok else "; WARNING: a flat-out run lost messages"),
+        flush=True,
+    )
     return 0
 
 

@@ -32,6 +32,7 @@ import time
 from pathlib import Path
 
 from ros_bench_env import REPO, adopt, loopback_env
+
 RATE = 200.0
 PERIOD_NS = round(1e9 / RATE)
 
@@ -52,7 +53,8 @@ def ros_env() -> dict[str, str]:
     """The benches' loopback environment, with this venv on AMENT_PREFIX_PATH (share lookups)."""
     env = loopback_env()
     env["AMENT_PREFIX_PATH"] = os.pathsep.join(
-        [sys.prefix] + [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p])
+        [sys.prefix] + [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    )
     return env
 
 
@@ -75,8 +77,7 @@ class Monitor:
         self.stamps: list[int] = []
         self.diag: dict[str, str] = {}
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        self.node.create_subscription(WrenchStamped, "/traction", self._on_traction, qos,
-                                      raw=True)
+        self.node.create_subscription(WrenchStamped, "/traction", self._on_traction, qos, raw=True)
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 10)
 
     def _on_traction(self, raw: bytes) -> None:
@@ -125,19 +126,28 @@ def read_recording(directory: Path) -> str:
         return f"{len(bags)} bags in {directory}"
     bag = read_bag(bags[0])
     n, missing = gaps(bag["traction"].log_time_ns.tolist())
-    counts = {len(bag[t]) for t in ("n_m", "n_c", "x_c", "y", "substrate_displacement",
-                                    "traction")}
-    return (f"bag: {missing} of {n + missing} samples missing, "
-            f"{'six topics of equal length' if len(counts) == 1 else f'topic lengths {counts}'}, "
-            f"{'complete' if bag.recovery.complete else 'TRUNCATED'}")
+    counts = {len(bag[t]) for t in ("n_m", "n_c", "x_c", "y", "substrate_displacement", "traction")}
+    return (
+        f"bag: {missing} of {n + missing} samples missing, "
+        f"{'six topics of equal length' if len(counts) == 1 else f'topic lengths {counts}'}, "
+        f"{'complete' if bag.recovery.complete else 'TRUNCATED'}"
+    )
 
 
 def soak(minutes: float, warmup: float, every: float, tmp: Path, env: dict) -> str:
     mon = Monitor()
     bags = tmp / "bags"
     bags.mkdir()
-    argv = [sys.executable, "-m", "mc_ros.ros.node", "--ros-args", "-p", "record:=true",
-            "-p", f"record_dir:={bags}"]
+    argv = [
+        sys.executable,
+        "-m",
+        "mc_ros.ros.node",
+        "--ros-args",
+        "-p",
+        "record:=true",
+        "-p",
+        f"record_dir:={bags}",
+    ]
     log = open(tmp / "sim_node.log", "w")  # noqa: SIM115 - closed below
     proc = subprocess.Popen(argv, env=env, cwd=str(REPO), stdout=log, stderr=subprocess.STDOUT)
     rss0, rss, rc = None, [None], None
@@ -154,8 +164,11 @@ def soak(minutes: float, warmup: float, every: float, tmp: Path, env: dict) -> s
             rss.append(rss_mb(proc.pid))
             if time.monotonic() >= next_line:
                 next_line += 60.0
-                print(f"  {(time.monotonic() - t0) / 60:4.1f} min: RSS {rss[-1]:.1f} MB, "
-                      f"{len(mon.stamps) - n0} samples received", flush=True)
+                print(
+                    f"  {(time.monotonic() - t0) / 60:4.1f} min: RSS {rss[-1]:.1f} MB, "
+                    f"{len(mon.stamps) - n0} samples received",
+                    flush=True,
+                )
         diag = dict(mon.diag)
     finally:
         if proc.poll() is None:
@@ -174,26 +187,32 @@ def soak(minutes: float, warmup: float, every: float, tmp: Path, env: dict) -> s
         return f"sim_node exited early (status {rc})"
     received, lost = gaps(mon.stamps)
     sizes = [r for r in rss if r is not None]
-    return (f"{minutes:g} min at {RATE:g} Hz recording: RSS {rss0:.1f} -> {sizes[-1]:.1f} MB "
-            f"({sizes[-1] - rss0:+.1f} MB after a {warmup:g} s warm-up, max {max(sizes):.1f}); "
-            f"{read_recording(bags)}; subscriber: {lost} of {received + lost} missing; "
-            f"overruns {diag.get('overruns', '?')}, budget_exceeded "
-            f"{diag.get('budget_exceeded', '?')}, output_capped {diag.get('output_capped', '?')}"
-            f"; exit status {rc}")
+    return (
+        f"{minutes:g} min at {RATE:g} Hz recording: RSS {rss0:.1f} -> {sizes[-1]:.1f} MB "
+        f"({sizes[-1] - rss0:+.1f} MB after a {warmup:g} s warm-up, max {max(sizes):.1f}); "
+        f"{read_recording(bags)}; subscriber: {lost} of {received + lost} missing; "
+        f"overruns {diag.get('overruns', '?')}, budget_exceeded "
+        f"{diag.get('budget_exceeded', '?')}, output_capped {diag.get('output_capped', '?')}"
+        f"; exit status {rc}"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=10.0, help="soak length [min]")
-    ap.add_argument("--warmup", type=float, default=30.0,
-                    help="seconds before the RSS baseline is taken")
+    ap.add_argument(
+        "--warmup", type=float, default=30.0, help="seconds before the RSS baseline is taken"
+    )
     ap.add_argument("--every", type=float, default=10.0, help="RSS sampling period [s]")
     a = ap.parse_args(argv)
     env = ros_env()
     adopt(env)
     with tempfile.TemporaryDirectory(prefix="mc_ros_soak_") as tmp:
-        print(f"soak: {a.minutes:g} min of sim_node at {RATE:g} Hz recording into {tmp} "
-              f"(ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']})", flush=True)
+        print(
+            f"soak: {a.minutes:g} min of sim_node at {RATE:g} Hz recording into {tmp} "
+            f"(ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']})",
+            flush=True,
+        )
         print("soak: " + soak(a.minutes, a.warmup, a.every, Path(tmp), env), flush=True)
     return 0
 

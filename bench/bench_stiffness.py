@@ -9,7 +9,8 @@ the seed means / sqrt(seeds)):
 * slip frequency [1/s]: a *slip* is a failure of the adhesion, |T| falling to half of its
   maximum over the preceding 1 s, from a maximum of at least 10 % of the motors' stall force
   N_m f_s; the detector re-arms once |T| has risen back to twice its minimum since the slip,
-  above that 10 % and above half its maximum over the preceding 1 s. A *load-and-fail slip* is one from a maximum of at least 50 % of
+  above that 10 % and above half its maximum over the preceding 1 s. A *load-and-fail slip*
+  is one from a maximum of at least 50 % of
   N_m f_s: the motors loaded the adhesion to half their stall force before it failed;
 * the regime: ``load_and_fail`` with at least 3 load-and-fail slips per run; otherwise
   ``frictional_slippage`` when the flow is fast, -<V> > 0.5 v_u, else ``stalled`` (slow flow
@@ -69,8 +70,7 @@ def slips(traction: np.ndarray, stall: float, dt: float = SAMPLE_PERIOD) -> tupl
     return n, big
 
 
-def run_point(p: Params, seed: int, warmup: float, duration: float,
-              loads: float = 4.0) -> dict:
+def run_point(p: Params, seed: int, warmup: float, duration: float, loads: float = 4.0) -> dict:
     t_load = p.N_m * p.f_s / (p.k_s * p.v_u)
     sim = StochasticSimulator(p, seed=seed, sample_period=SAMPLE_PERIOD, max_step=MAX_STEP)
     sim.advance(max(warmup, t_load))
@@ -78,12 +78,17 @@ def run_point(p: Params, seed: int, warmup: float, duration: float,
     span = float(s.t[-1] - s.t[0])
     flow = -(s.filament_position[-1] - s.filament_position[0]) / span
     n_slips, n_big = slips(s.traction, p.N_m * p.f_s)
-    return {"traction_pN": float(-np.mean(s.traction) * 1e12), "flow_nm_s": flow * 1e9,
-            "slip_hz": n_slips / span, "load_and_fail_hz": n_big / span,
-            "load_and_fail_slips": float(n_big), "duration_s": span,
-            "n_c": float(np.mean(s.n_c)),
-            "peak_traction_pN": float(np.percentile(-s.traction, 99) * 1e12),
-            "substrate_nm": float(-np.mean(s.substrate_displacement) * 1e9)}
+    return {
+        "traction_pN": float(-np.mean(s.traction) * 1e12),
+        "flow_nm_s": flow * 1e9,
+        "slip_hz": n_slips / span,
+        "load_and_fail_hz": n_big / span,
+        "load_and_fail_slips": float(n_big),
+        "duration_s": span,
+        "n_c": float(np.mean(s.n_c)),
+        "peak_traction_pN": float(np.percentile(-s.traction, 99) * 1e12),
+        "substrate_nm": float(-np.mean(s.substrate_displacement) * 1e9),
+    }
 
 
 def regime(point: dict, v_u: float) -> str:
@@ -104,13 +109,14 @@ def optimum(k_s: np.ndarray, traction: np.ndarray) -> float:
     i = int(np.argmax(traction))
     if i == 0 or i == len(k_s) - 1:
         return float(k_s[i])
-    x = np.log10(k_s[i - 1:i + 2])
-    a, b, _ = np.polyfit(x, traction[i - 1:i + 2], 2)
+    x = np.log10(k_s[i - 1 : i + 2])
+    a, b, _ = np.polyfit(x, traction[i - 1 : i + 2], 2)
     return float(10 ** (-b / (2 * a))) if a < 0 else float(k_s[i])
 
 
-def sweep(base: Params, k_values, seeds: int, warmup: float, duration: float,
-          loads: float = 4.0) -> list[dict]:
+def sweep(
+    base: Params, k_values, seeds: int, warmup: float, duration: float, loads: float = 4.0
+) -> list[dict]:
     rows = []
     for k_s in k_values:
         p = base.replace(k_s=float(k_s), compliant_substrate=True)
@@ -125,10 +131,13 @@ def sweep(base: Params, k_values, seeds: int, warmup: float, duration: float,
         row["meanfield_phase"] = str(analyse(p).phase)
         row["wall_s"] = time.perf_counter() - t0
         rows.append(row)
-        print(f"k_s = {k_s * 1e3:9.4g} pN/nm: |T| = {row['traction_pN']:7.1f} pN, flow = "
-              f"{row['flow_nm_s']:6.1f} nm/s, slips {row['slip_hz']:.3f} /s, n_c = "
-              f"{row['n_c']:5.1f}, {row['regime']}, mean field {row['meanfield_phase']} "
-              f"({row['wall_s']:.0f} s)", flush=True)
+        print(
+            f"k_s = {k_s * 1e3:9.4g} pN/nm: |T| = {row['traction_pN']:7.1f} pN, flow = "
+            f"{row['flow_nm_s']:6.1f} nm/s, slips {row['slip_hz']:.3f} /s, n_c = "
+            f"{row['n_c']:5.1f}, {row['regime']}, mean field {row['meanfield_phase']} "
+            f"({row['wall_s']:.0f} s)",
+            flush=True,
+        )
     return rows
 
 
@@ -140,32 +149,55 @@ def figure(rows: list[dict], base: Params, k_opt: float, k_bangasser: float, pat
 
     k = np.array([r["k_s"] for r in rows]) * 1e3  # pN/nm
     fig, axes = plt.subplots(3, 1, figsize=(6.4, 8.0), sharex=True)
-    for ax, key, label in zip(axes, ("traction_pN", "flow_nm_s", "slip_hz"),
-                              ("mean traction |T| [pN]", "retrograde flow [nm/s]",
-                               "slip frequency [1/s]")):
+    for ax, key, label in zip(
+        axes,
+        ("traction_pN", "flow_nm_s", "slip_hz"),
+        ("mean traction |T| [pN]", "retrograde flow [nm/s]", "slip frequency [1/s]"),
+    ):
         y = np.array([r[key] for r in rows])
         se = np.array([r[key + "_se"] or 0.0 for r in rows])
-        ax.errorbar(k, y, yerr=se, marker="o", ms=4, capsize=2,
-                    label="all slips" if key == "slip_hz" else None)
+        ax.errorbar(
+            k,
+            y,
+            yerr=se,
+            marker="o",
+            ms=4,
+            capsize=2,
+            label="all slips" if key == "slip_hz" else None,
+        )
         ax.set_ylabel(label)
         ax.axvline(k_opt * 1e3, color="C3", ls="-", lw=1, label=f"optimum {k_opt * 1e3:.2g}")
-        ax.axvline(k_bangasser * 1e3, color="C2", ls="--", lw=1,
-                   label=f"Bangasser {k_bangasser * 1e3:.2g}")
+        ax.axvline(
+            k_bangasser * 1e3, color="C2", ls="--", lw=1, label=f"Bangasser {k_bangasser * 1e3:.2g}"
+        )
     axes[1].axhline(0.5 * base.v_u * 1e9, color="grey", ls=":", lw=1, label="0.5 v_u")
-    axes[2].plot(k, [r["load_and_fail_hz"] for r in rows], marker="s", ms=4, color="C1",
-                 label="load-and-fail slips (peak >= 0.5 N_m f_s)")
+    axes[2].plot(
+        k,
+        [r["load_and_fail_hz"] for r in rows],
+        marker="s",
+        ms=4,
+        color="C1",
+        label="load-and-fail slips (peak >= 0.5 N_m f_s)",
+    )
     axes[2].set_yscale("symlog", linthresh=0.01)
     axes[2].legend(fontsize=7, loc="upper left")
     for r, kk in zip(rows, k):
-        axes[2].annotate({"load_and_fail": "L", "frictional_slippage": "F",
-                          "stalled": "S"}[r["regime"]], (kk, r["slip_hz"]),
-                         textcoords="offset points", xytext=(0, 6), ha="center", fontsize=8)
+        axes[2].annotate(
+            {"load_and_fail": "L", "frictional_slippage": "F", "stalled": "S"}[r["regime"]],
+            (kk, r["slip_hz"]),
+            textcoords="offset points",
+            xytext=(0, 6),
+            ha="center",
+            fontsize=8,
+        )
     axes[0].legend(fontsize=8, title="k_s [pN/nm]", title_fontsize=8)
     axes[1].legend(fontsize=8)
     axes[2].set_xscale("log")
     axes[2].set_xlabel("substrate stiffness k_s [pN/nm]")
-    fig.suptitle("Chan & Odde 2008 set, stochastic kernel (L load-and-fail, "
-                 "F frictional slippage)", fontsize=9)
+    fig.suptitle(
+        "Chan & Odde 2008 set, stochastic kernel (L load-and-fail, F frictional slippage)",
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     print(f"figure: {path}")
@@ -179,8 +211,12 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--warmup", type=float, default=10.0, help="[s]")
     ap.add_argument("--duration", type=float, default=100.0, help="[s] per seed")
-    ap.add_argument("--loads", type=float, default=4.0,
-                    help="run at least this many loading times N_m f_s / (k_s v_u)")
+    ap.add_argument(
+        "--loads",
+        type=float,
+        default=4.0,
+        help="run at least this many loading times N_m f_s / (k_s v_u)",
+    )
     ap.add_argument("--figure", type=Path, default=None)
     ap.add_argument("--json", type=Path, default=None)
     a = ap.parse_args(argv)
@@ -191,12 +227,22 @@ def main(argv=None) -> int:
     k_opt = optimum(k, np.array([r["traction_pN"] for r in rows]))
     n_c = int(base.N_c)
     k_b = n_c * base.F_b * base.k_on / (base.v_u * harmonic(n_c))
-    print(f"RESULT optimum k_s = {k_opt * 1e3:.3g} pN/nm (sweep), Bangasser's criterion "
-          f"n_c F_b k_on / (v_u H(n_c)) = {k_b * 1e3:.3g} pN/nm, ratio {k_opt / k_b:.2f}")
+    print(
+        f"RESULT optimum k_s = {k_opt * 1e3:.3g} pN/nm (sweep), Bangasser's criterion "
+        f"n_c F_b k_on / (v_u H(n_c)) = {k_b * 1e3:.3g} pN/nm, ratio {k_opt / k_b:.2f}"
+    )
     if a.json:
-        a.json.write_text(json.dumps({"rows": rows, "k_opt": k_opt, "k_bangasser": k_b,
-                                      "args": {k: str(v) for k, v in vars(a).items()}},
-                                     indent=1))
+        a.json.write_text(
+            json.dumps(
+                {
+                    "rows": rows,
+                    "k_opt": k_opt,
+                    "k_bangasser": k_b,
+                    "args": {k: str(v) for k, v in vars(a).items()},
+                },
+                indent=1,
+            )
+        )
     if a.figure:
         figure(rows, base, k_opt, k_b, a.figure)
     return 0

@@ -34,15 +34,32 @@ def _warm() -> str:
     from mc_ros.core.params import Params
     from mc_ros.offline.sweep.run import RunSpec
 
-    RunSpec(index=(0,), model="stochastic", parameters=Params().to_dict(), seed=1,
-            duration_s=1.0, sample_period_s=0.005, options={"max_step": 2e-4}).compute()
+    RunSpec(
+        index=(0,),
+        model="stochastic",
+        parameters=Params().to_dict(),
+        seed=1,
+        duration_s=1.0,
+        sample_period_s=0.005,
+        options={"max_step": 2e-4},
+    ).compute()
     return "warm"
 
 
 def _sweep(args, out: Path):
-    argv = ["--grid", f"N_c=2:{2 + 2 * (args.grid_size - 1)}:{args.grid_size}",
-            "--grid", f"v_u=2e-7:2e-6:{args.grid_size}:log", "--seeds", str(args.seeds),
-            "--duration", str(args.duration), "--no-limit-cycle", "--out", str(out)]
+    argv = [
+        "--grid",
+        f"N_c=2:{2 + 2 * (args.grid_size - 1)}:{args.grid_size}",
+        "--grid",
+        f"v_u=2e-7:2e-6:{args.grid_size}:log",
+        "--seeds",
+        str(args.seeds),
+        "--duration",
+        str(args.duration),
+        "--no-limit-cycle",
+        "--out",
+        str(out),
+    ]
     return mc_sweep.plan(mc_sweep.build_parser().parse_args(argv)), argv
 
 
@@ -66,8 +83,9 @@ def _one(args, workers: int | None, tmp: Path) -> dict:
             outcome = run_in_process(tasks, write, lambda n: None)
             wall = time.perf_counter() - t0
         else:
-            with dask_client(None, workers=workers, dashboard_address=None,
-                             connect_timeout_s=30) as client:
+            with dask_client(
+                None, workers=workers, dashboard_address=None, connect_timeout_s=30
+            ) as client:
                 client.wait_for_workers(workers)
                 client.run(_warm)
                 t0 = time.perf_counter()
@@ -78,8 +96,14 @@ def _one(args, workers: int | None, tmp: Path) -> dict:
     assert not outcome.failures, outcome.failures
     n = len(tasks)
     w = workers or 1
-    return {"workers": workers, "runs": n, "wall_s": wall, "compute_s": sum(compute),
-            "cpu_s": sum(cpu), "overhead_ms": 1e3 * (w * wall - sum(compute)) / n}
+    return {
+        "workers": workers,
+        "runs": n,
+        "wall_s": wall,
+        "compute_s": sum(compute),
+        "cpu_s": sum(cpu),
+        "overhead_ms": 1e3 * (w * wall - sum(compute)) / n,
+    }
 
 
 def main() -> int:
@@ -89,24 +113,32 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=5.0, help="simulated s per run")
     args = ap.parse_args()
     load0 = os.getloadavg()
-    print(f"sweep: {args.grid_size} x {args.grid_size} points (N_c, v_u) x {args.seeds} seeds "
-          f"x {args.duration:g} s, stochastic, Table 1; cores {os.cpu_count()}; "
-          f"load average before {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}")
+    print(
+        f"sweep: {args.grid_size} x {args.grid_size} points (N_c, v_u) x {args.seeds} seeds "
+        f"x {args.duration:g} s, stochastic, Table 1; cores {os.cpu_count()}; "
+        f"load average before {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}"
+    )
     rows = []
     with tempfile.TemporaryDirectory() as d:
         for workers in (None, 1, 2):
             rows.append(_one(args, workers, Path(d)))
     load1 = os.getloadavg()
     t1 = next(r["wall_s"] for r in rows if r["workers"] == 1)
-    print(f"{'engine':<16} {'runs':>5} {'wall [s]':>9} {'compute [s]':>12} {'cpu [s]':>8} "
-          f"{'speed-up':>9} {'overhead/run [ms]':>18}")
+    print(
+        f"{'engine':<16} {'runs':>5} {'wall [s]':>9} {'compute [s]':>12} {'cpu [s]':>8} "
+        f"{'speed-up':>9} {'overhead/run [ms]':>18}"
+    )
     for r in rows:
         name = "in-process" if r["workers"] is None else f"{r['workers']} worker(s)"
         speed = "" if r["workers"] is None else f"{t1 / r['wall_s']:.2f}x"
-        print(f"{name:<16} {r['runs']:>5} {r['wall_s']:>9.2f} {r['compute_s']:>12.2f} "
-              f"{r['cpu_s']:>8.2f} {speed:>9} {r['overhead_ms']:>18.1f}")
-    print(f"load average after {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f} (a 2-core machine "
-          "shared with others: a load above 2 means the workers competed for the cores)")
+        print(
+            f"{name:<16} {r['runs']:>5} {r['wall_s']:>9.2f} {r['compute_s']:>12.2f} "
+            f"{r['cpu_s']:>8.2f} {speed:>9} {r['overhead_ms']:>18.1f}"
+        )
+    print(
+        f"load average after {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f} (a 2-core machine "
+        "shared with others: a load above 2 means the workers competed for the cores)"
+    )
     return 0
 
 

@@ -34,15 +34,21 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--nc", default="2,4,10,20")
     ap.add_argument("--vu", default="0.5,1,2,5", help="v_u in units of v0")
-    ap.add_argument("--base", default="table1", choices=("table1", "slow"),
-                    help="table1: Table 1 rates; slow: omega_a = omega_d0 = 5 /s")
+    ap.add_argument(
+        "--base",
+        default="table1",
+        choices=("table1", "slow"),
+        help="table1: Table 1 rates; slow: omega_a = omega_d0 = 5 /s",
+    )
     args = ap.parse_args(argv)
     base = Params()
     if args.base == "slow":
         base = base.replace(omega_a=5.0, omega_d0=5.0)
     v0 = Params().v0
-    print("| N_c | v_u/v0 | phase | n_m MF / st | n_c MF / st | traction MF / st [pN] | "
-          "CV MF / st | f MF [Hz] | f st [Hz] (Q) |")
+    print(
+        "| N_c | v_u/v0 | phase | n_m MF / st | n_c MF / st | traction MF / st [pN] | "
+        "CV MF / st | f MF [Hz] | f st [Hz] (Q) |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for nc in (float(x) for x in args.nc.split(",")):
         for vu in (float(x) for x in args.vu.split(",")):
@@ -67,12 +73,16 @@ def main(argv=None) -> int:
             else:
                 f_m = "-"
             f_s, q_s = spectral_peak(tr_s, st.sample_period, segment=10.0, f_min=0.05)
-            print(f"| {nc:g} | {vu:g} | {a.phase} | {m.n_m.mean():.2f} / {s.n_m.mean():.2f} | "
-                  f"{m.n_c.mean():.2f} / {s.n_c.mean():.2f} | {tr_m.mean():.2f} / "
-                  f"{tr_s.mean():.2f} | {cv_m:.2f} / {cv_s:.2f} | {f_m} | {f_s:.2f} ({q_s:.1f}) |",
-                  flush=True)
-            print(f"    ({time.perf_counter() - t0:.0f} s; stochastic regime {st.regime})",
-                  file=sys.stderr)
+            print(
+                f"| {nc:g} | {vu:g} | {a.phase} | {m.n_m.mean():.2f} / {s.n_m.mean():.2f} | "
+                f"{m.n_c.mean():.2f} / {s.n_c.mean():.2f} | {tr_m.mean():.2f} / "
+                f"{tr_s.mean():.2f} | {cv_m:.2f} / {cv_s:.2f} | {f_m} | {f_s:.2f} ({q_s:.1f}) |",
+                flush=True,
+            )
+            print(
+                f"    ({time.perf_counter() - t0:.0f} s; stochastic regime {st.regime})",
+                file=sys.stderr,
+            )
     return 0
 
 

@@ -44,12 +44,15 @@ def main(argv=None) -> int:
     default, _ = load_params("stochastic_cycles")
     cases = [
         ("(a) Table 1 rates: N_c = 4, v_u = 2 v0 = 1.23 um/s", t1),
-        ("(b) omega_a = omega_d0 = 5 /s, v_u = 0.1 um/s, N_c = 4",
-         t1.replace(omega_a=5.0, omega_d0=5.0, v_u=0.1e-6)),
+        (
+            "(b) omega_a = omega_d0 = 5 /s, v_u = 0.1 um/s, N_c = 4",
+            t1.replace(omega_a=5.0, omega_d0=5.0, v_u=0.1e-6),
+        ),
         ("(c) sim_node default (stochastic_cycles): as (b) with v_u = 0.5 um/s", default),
     ]
-    fig, axes = plt.subplots(len(cases), 2, figsize=(11, 7.5),
-                             gridspec_kw={"width_ratios": [3.2, 1]})
+    fig, axes = plt.subplots(
+        len(cases), 2, figsize=(11, 7.5), gridspec_kw={"width_ratios": [3.2, 1]}
+    )
     for row, (title, p) in zip(axes, cases):
         sim = StochasticSimulator(p, seed=3)
         sim.advance(5.0)
@@ -64,8 +67,11 @@ def main(argv=None) -> int:
         ax2.set_ylim(-0.2, p.N_c + 0.5)
         f_pk, q = spectral_peak(tr, sim.sample_period, segment=10.0, f_min=0.05)
         fc = cycle_frequency(tr, sim.sample_period)
-        ax.set_title(f"{title}\nmean {tr.mean():.1f} pN, CV {tr.std() / abs(tr.mean()):.2f}, "
-                     f"cycles {fc:.2f} Hz, spectral peak {f_pk:.2f} Hz (Q {q:.1f})", fontsize=9)
+        ax.set_title(
+            f"{title}\nmean {tr.mean():.1f} pN, CV {tr.std() / abs(tr.mean()):.2f}, "
+            f"cycles {fc:.2f} Hz, spectral peak {f_pk:.2f} Hz (Q {q:.1f})",
+            fontsize=9,
+        )
         f, P = welch(tr - tr.mean(), fs=1 / sim.sample_period, nperseg=int(10 / sim.sample_period))
         row[1].loglog(f[1:], P[1:], lw=0.8)
         row[1].set_xlim(0.08, 50)

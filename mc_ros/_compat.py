@@ -49,7 +49,7 @@ def new_name(old: str) -> str | None:
     """The new module path of an old one (``mc_ros.recording.reader`` -> ``mc_ros.bag.reader``)."""
     for prefix in sorted(ALIASES, key=len, reverse=True):
         if old == prefix or old.startswith(prefix + "."):
-            return ALIASES[prefix] + old[len(prefix):]
+            return ALIASES[prefix] + old[len(prefix) :]
     return None
 
 
@@ -58,8 +58,11 @@ class _AliasLoader(importlib.abc.Loader):
         self.target = target
 
     def create_module(self, spec: importlib.machinery.ModuleSpec) -> ModuleType:
-        warnings.warn(f"{spec.name} moved to {self.target} in mc_ros 0.2.0; the old path goes "
-                      "in 0.3.0", DeprecationWarning, stacklevel=2)
+        warnings.warn(
+            f"{spec.name} moved to {self.target} in mc_ros 0.2.0; the old path goes in 0.3.0",
+            DeprecationWarning,
+            stacklevel=2,
+        )
         return importlib.import_module(self.target)
 
     def exec_module(self, module: ModuleType) -> None:

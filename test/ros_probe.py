@@ -33,7 +33,7 @@ def pub(node, topic):
         publisher.publish(String(data=str(count[0])))
 
     node.create_timer(0.02, tick)
-    say('READY')
+    say("READY")
     rclpy.spin(node)
 
 
@@ -41,14 +41,14 @@ def sub(node, topic, wanted):
     received = []
     node.create_subscription(String, topic, received.append, 10)
     t0 = time.monotonic()
-    say('READY')
+    say("READY")
     while len(received) < wanted:
         rclpy.spin_once(node, timeout_sec=0.05)
-    say('RECEIVED', len(received), '%.3f' % (time.monotonic() - t0))
+    say("RECEIVED", len(received), "%.3f" % (time.monotonic() - t0))
     t1 = time.monotonic()
     while node.count_publishers(topic) > 0:
         rclpy.spin_once(node, timeout_sec=0.05)
-    say('GONE', '%.3f' % (time.monotonic() - t1))
+    say("GONE", "%.3f" % (time.monotonic() - t1))
 
 
 def streams(node, ns):
@@ -60,24 +60,24 @@ def streams(node, ns):
     def on_traction(msg):
         count[0] += 1
 
-    for name in ('n_m', 'n_c', 'x_c', 'y', 'substrate_displacement'):
-        node.create_subscription(Float64, ns + '/' + name, lambda msg: None, 1000)
-    node.create_subscription(WrenchStamped, ns + '/traction', on_traction, 1000)
-    say('READY')
+    for name in ("n_m", "n_c", "x_c", "y", "substrate_displacement"):
+        node.create_subscription(Float64, ns + "/" + name, lambda msg: None, 1000)
+    node.create_subscription(WrenchStamped, ns + "/traction", on_traction, 1000)
+    say("READY")
     try:
         rclpy.spin(node)
     finally:
-        say('COUNT', count[0])
+        say("COUNT", count[0])
 
 
 def main(argv):
     rclpy.init()
-    node = Node('mc_ros_probe_' + argv[1])
+    node = Node("mc_ros_probe_" + argv[1])
     try:
-        if argv[1] == 'pub':
+        if argv[1] == "pub":
             pub(node, argv[2])
-        elif argv[1] == 'streams':
-            streams(node, argv[2] if len(argv) > 2 else '')
+        elif argv[1] == "streams":
+            streams(node, argv[2] if len(argv) > 2 else "")
         else:
             sub(node, argv[2], int(argv[3]))
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -88,5 +88,5 @@ def main(argv):
     return 0
 
 
-if __name__ == '__main__':
+if __name__ == "__main__":
     sys.exit(main(sys.argv))

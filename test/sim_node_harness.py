@@ -37,8 +37,14 @@ class ChildProcess:
 
     def __init__(self, argv: list[str], env: dict, cwd: Path | None = None):
         self.argv = list(argv)
-        self.proc = subprocess.Popen(self.argv, env=env, cwd=str(cwd or REPO_ROOT),
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.proc = subprocess.Popen(
+            self.argv,
+            env=env,
+            cwd=str(cwd or REPO_ROOT),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
         self.lines: list[str] = []
         self._cond = threading.Condition()
         self._reader = threading.Thread(target=self._read, daemon=True)
@@ -70,12 +76,15 @@ class ChildProcess:
                     if m:
                         return m
                 if self.proc.poll() is not None and not self._reader.is_alive():
-                    raise AssertionError(f"{self.name} exited ({self.proc.returncode}) before "
-                                         f"{pattern!r}:\n{self.output_unlocked()}")
+                    raise AssertionError(
+                        f"{self.name} exited ({self.proc.returncode}) before "
+                        f"{pattern!r}:\n{self.output_unlocked()}"
+                    )
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    raise AssertionError(f"timed out waiting for {pattern!r}:\n"
-                                         f"{self.output_unlocked()}")
+                    raise AssertionError(
+                        f"timed out waiting for {pattern!r}:\n{self.output_unlocked()}"
+                    )
                 self._cond.wait(timeout=min(left, 0.2))
 
     def wait(self, timeout: float) -> int:
@@ -101,15 +110,22 @@ class ChildProcess:
 class NodeProcess(ChildProcess):
     name = "sim_node"
 
-    def __init__(self, ros_env: dict, ros_args: list[str], argv: list[str] | None = None,
-                 env: dict | None = None, cwd: Path | None = None):
+    def __init__(
+        self,
+        ros_env: dict,
+        ros_args: list[str],
+        argv: list[str] | None = None,
+        env: dict | None = None,
+        cwd: Path | None = None,
+    ):
         env = dict(ros_env if env is None else env)
         env["PYTHONUNBUFFERED"] = "1"
         env.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
         if argv is None:
             argv = sim_node_argv()
             env["PYTHONPATH"] = os.pathsep.join(
-                [str(REPO_ROOT)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+                [str(REPO_ROOT)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+            )
         super().__init__(list(argv) + ["--ros-args"] + list(ros_args), env, cwd)
 
     def wait_for_line(self, pattern: str, timeout: float = 30.0, start: int = 0) -> str:
@@ -134,8 +150,10 @@ class Probe:
     def subscribe(self, topic: str, msg_type, depth: int = 1000, reliable: bool = True):
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-        qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE if reliable
-                         else ReliabilityPolicy.BEST_EFFORT)
+        qos = QoSProfile(
+            depth=depth,
+            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        )
         store = self.received.setdefault(topic, [])
 
         def cb(msg, store=store):
@@ -226,9 +244,11 @@ class InProcessNode:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, args=[])
         try:
-            self.node = SimNode(context=self.context, namespace=self.namespace,
-                                parameter_overrides=[
-                                    Parameter(k, value=v) for k, v in (overrides or {}).items()])
+            self.node = SimNode(
+                context=self.context,
+                namespace=self.namespace,
+                parameter_overrides=[Parameter(k, value=v) for k, v in (overrides or {}).items()],
+            )
         except BaseException:
             rclpy.try_shutdown(context=self.context)
             raise

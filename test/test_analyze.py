@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mc_ros.bag.parameter_events import parameter_event_cdr, parameter_event_writer
+from mc_ros.core.params import Params
 from mc_ros.offline import mc_analyze as cli
 from mc_ros.offline.analysis import analyze, load_recording
-from mc_ros.core.params import Params
-from mc_ros.bag.parameter_events import parameter_event_cdr, parameter_event_writer
 from mc_ros.offline.session import record_session
 
 REPO = Path(__file__).resolve().parents[1]
@@ -31,9 +31,12 @@ V_LC = 1.23475e-6
 def bags(tmp_path_factory):
     d = tmp_path_factory.mktemp("bags")
     out = {}
-    out["hopf"] = record_session(d / "hopf", Params(N_c=10, v_u=0.6e-6),
-                                 [(10.0, {"v_u": 1.2e-6}), (19.0, {"record": False})],
-                                 duration=20.0).path
+    out["hopf"] = record_session(
+        d / "hopf",
+        Params(N_c=10, v_u=0.6e-6),
+        [(10.0, {"v_u": 1.2e-6}), (19.0, {"record": False})],
+        duration=20.0,
+    ).path
     out["lc"] = record_session(d / "lc", Params(N_c=4, v_u=V_LC), duration=16.0).path
     out["s"] = record_session(d / "s", Params(N_c=4, v_u=8e-6), duration=8.0).path
     return out
@@ -42,8 +45,14 @@ def bags(tmp_path_factory):
 def run_cli(*args):
     """(exit status, stdout, stderr) of mc_analyze in a child process."""
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    p = subprocess.run([sys.executable, "-m", "mc_ros.offline.mc_analyze", *map(str, args)],
-                       capture_output=True, text=True, env=env, cwd=REPO, timeout=120)
+    p = subprocess.run(
+        [sys.executable, "-m", "mc_ros.offline.mc_analyze", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=REPO,
+        timeout=120,
+    )
     return p.returncode, p.stdout, p.stderr
 
 
@@ -55,6 +64,7 @@ def cli_json(capsys, *args, ensemble=False):
 
 
 # -- mean-field recordings at the paper's points -----------------------------------------------
+
 
 def test_s_point_is_steady(bags, capsys):
     doc = cli_json(capsys, bags["s"])
@@ -104,7 +114,8 @@ def test_hopf_crossing_gives_two_agreeing_segments(bags, capsys):
     assert a["predicted"]["hopf_distance_v_u"] == pytest.approx(0.6e-6 - 0.70295e-6, rel=1e-3)
     assert b["predicted"]["hopf_distance_v_u"] == pytest.approx(1.2e-6 - 0.70295e-6, rel=1e-3)
     assert a["observed"]["signals"]["x_c"]["frequency_hz"] == pytest.approx(
-        a["predicted"]["limit_cycle"]["frequency_hz"], rel=0.02)
+        a["predicted"]["limit_cycle"]["frequency_hz"], rel=0.02
+    )
     assert any("record" in w for w in doc["warnings"])
 
 
@@ -125,8 +136,8 @@ def test_options_override_start_parameters(bags, capsys):
 
 # -- an independent writer -------------------------------------------------------------------
 
-def write_rosbags(path, *, namespace="/fa1", f=3.3, amp=5e-9, rate=100.0, T=20.0,
-                  x_topic=None):
+
+def write_rosbags(path, *, namespace="/fa1", f=3.3, amp=5e-9, rate=100.0, T=20.0, x_topic=None):
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -176,21 +187,25 @@ def test_topic_remap_and_bare_mcap(tmp_path, capsys):
     assert "x_c" in err and "missing" in err and len(err.strip().splitlines()) == 1
     doc = cli_json(capsys, mcap, "--topic", "x_c=/sensor/clutch_extension", "--no-predict")
     assert doc["segments"][0]["observed"]["signals"]["x_c"]["frequency_hz"] == pytest.approx(
-        2.0, rel=0.005)
+        2.0, rel=0.005
+    )
     assert doc["segments"][0]["predicted"] is None
 
 
 # -- stochastic recordings ---------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("seed", [1, 2])
 def test_stochastic_classification_is_robust(tmp_path, seed):
     """At the paper's points the stochastic kernel (N_m = 100) is noise-dominated: the same
     class for every seed, noisy_steady, agreeing at an S point and (honestly) disagreeing at
     the US limit-cycle point, where the note says the stochastic model does not follow."""
-    s = record_session(tmp_path / "s", Params(N_c=30, v_u=0.1e-6), duration=25.0,
-                       model="stochastic", seed=seed).path
-    us = record_session(tmp_path / "us", Params(N_c=4, v_u=V_LC), duration=25.0,
-                        model="stochastic", seed=seed).path
+    s = record_session(
+        tmp_path / "s", Params(N_c=30, v_u=0.1e-6), duration=25.0, model="stochastic", seed=seed
+    ).path
+    us = record_session(
+        tmp_path / "us", Params(N_c=4, v_u=V_LC), duration=25.0, model="stochastic", seed=seed
+    ).path
     a = analyze(s, ensemble=False).segments[0]
     assert a.observed_class == "noisy_steady" and a.agrees is True
     b = analyze(us, ensemble=False).segments[0]
@@ -208,11 +223,12 @@ def test_limit_cycle_in_stochastic_noise(bags):
     rec = load_recording(bags["lc"])
     t, x = rec.signals["x_c"].t, rec.signals["x_c"].values
     noise = StochasticSimulator(Params(N_c=4, v_u=V_LC), seed=4).advance(t[-1]).x_c
-    noise = noise[:t.size] - noise.mean()
+    noise = noise[: t.size] - noise.mean()
     sig = x[t > 3]
     noise *= np.sqrt(np.var(sig) / 0.5) / np.std(noise)
-    r = recording_from_arrays(t, {"x_c": x + noise}, params=Params(N_c=4, v_u=V_LC),
-                              model="stochastic")
+    r = recording_from_arrays(
+        t, {"x_c": x + noise}, params=Params(N_c=4, v_u=V_LC), model="stochastic"
+    )
     seg = analyze(r, ensemble=False).segments[0]
     assert seg.observed_class == "sustained_oscillation" and seg.agrees is True
     lc = seg.predicted["limit_cycle"]
@@ -221,15 +237,27 @@ def test_limit_cycle_in_stochastic_noise(bags):
 
 
 def test_report_stochastic_beside_mean_field(tmp_path):
-    bag = record_session(tmp_path / "st", Params(N_c=4, v_u=V_LC), [(8.0, {"v_u": 8e-6})],
-                         duration=14.0, model="stochastic", seed=3).path
+    bag = record_session(
+        tmp_path / "st",
+        Params(N_c=4, v_u=V_LC),
+        [(8.0, {"v_u": 8e-6})],
+        duration=14.0,
+        model="stochastic",
+        seed=3,
+    ).path
     code, out, err = run_cli(bag, "--report", tmp_path / "rep", "--no-ensemble")
     assert code == 0, err
     rep = tmp_path / "rep"
     md = (rep / "report.md").read_text()
-    for name in ("timeseries.png", "phase_diagram.png", "segment_0_portrait.png",
-                 "segment_0_spectrum.png", "segment_0_comparison.png",
-                 "segment_1_comparison.png", "analysis.json"):
+    for name in (
+        "timeseries.png",
+        "phase_diagram.png",
+        "segment_0_portrait.png",
+        "segment_0_spectrum.png",
+        "segment_0_comparison.png",
+        "segment_1_comparison.png",
+        "analysis.json",
+    ):
         assert (rep / name).stat().st_size > 1000 or name.endswith(".json")
         assert name in md
     # the stochastic recording beside the mean-field prediction of each segment (US: the
@@ -268,6 +296,7 @@ def test_sim_node_recording_table_and_report(tmp_path, capsys):
 
 # -- bad and odd input -------------------------------------------------------------------------
 
+
 def one_line_exit_2(*args):
     code, out, err = run_cli(*args)
     assert code == 2, (code, out, err)
@@ -304,7 +333,7 @@ def test_truncated_recording(bags, tmp_path, capsys):
     src = next(Path(bags["hopf"]).glob("*.mcap"))
     data = src.read_bytes()
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(data[:int(len(data) * 0.7)])
+    cut.write_bytes(data[: int(len(data) * 0.7)])
     assert cli.main([str(cut), "--json", "--no-limit-cycle", "--no-ensemble"]) == 0
     cap = capsys.readouterr()
     doc = json.loads(cap.out)
@@ -313,8 +342,9 @@ def test_truncated_recording(bags, tmp_path, capsys):
     assert rec["truncated"] is True and rec["bytes_lost"] > 0
     assert "recovered" in rec["recovery"]
     assert 5.0 < rec["duration_s"] < 20.0
-    assert any(w.startswith("truncated recording: data recovered up to t = ")
-               for w in doc["warnings"])
+    assert any(
+        w.startswith("truncated recording: data recovered up to t = ") for w in doc["warnings"]
+    )
     assert doc["segments"][0]["observed"]["class"] == "sustained_oscillation"
 
 
@@ -342,7 +372,7 @@ def test_corrupt_chunk_in_the_middle(tmp_path, capsys):
     assert len(chunks) >= 3
     off, length = chunks[len(chunks) // 2]
     start = off + 9 + length // 2  # inside the compressed records of that chunk
-    data[start:start + 64] = b"\xff" * 64
+    data[start : start + 64] = b"\xff" * 64
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(data))
     assert cli.main([str(src), "--json", "--no-limit-cycle", "--no-predict"]) == 0
@@ -356,19 +386,28 @@ def test_corrupt_chunk_in_the_middle(tmp_path, capsys):
 
 # -- the session writer --------------------------------------------------------------------------
 
+
 def test_session_bag_matches_sim_node_layout(bags):
     from mc_ros.bag import read_bag
 
     b = read_bag(bags["hopf"])
-    assert set(b.topics) == {"/n_m", "/n_c", "/x_c", "/y", "/substrate_displacement",
-                             "/traction", "/parameter_events"}
+    assert set(b.topics) == {
+        "/n_m",
+        "/n_c",
+        "/x_c",
+        "/y",
+        "/substrate_displacement",
+        "/traction",
+        "/parameter_events",
+    }
     assert b["/traction"].msgtype == "geometry_msgs/msg/WrenchStamped"
     assert b.mc_ros["node"] == "/sim_node" and b.mc_ros["model"] == "meanfield"
     assert b.mc_ros["first_sample"] == 1 and b.mc_ros["publish_rate"] == 200.0
     ch = b.parameter_changes
     assert [(c.node, c.name, c.value, c.log_time_ns) for c in ch] == [
-        ("/sim_node", "v_u", 1.2e-6, 10_005_000_000), ("/sim_node", "record", False,
-                                                       19_005_000_000)]
+        ("/sim_node", "v_u", 1.2e-6, 10_005_000_000),
+        ("/sim_node", "record", False, 19_005_000_000),
+    ]
     np.testing.assert_array_equal(b["/x_c"].log_time_ns, np.arange(1, 4001) * 5_000_000)
     # rosbags (independent reader) opens it
     from rosbags.rosbag2 import Reader
@@ -387,7 +426,8 @@ def test_parameter_event_cdr_matches_rclpy():
         Parameter(name="v_u", value=ParameterValue(type=3, double_value=1.2e-6)),
         Parameter(name="N_c", value=ParameterValue(type=2, integer_value=10)),
         Parameter(name="record", value=ParameterValue(type=1, bool_value=True)),
-        Parameter(name="frame_id", value=ParameterValue(type=4, string_value="abc"))]
+        Parameter(name="frame_id", value=ParameterValue(type=4, string_value="abc")),
+    ]
     changed = {"v_u": 1.2e-6, "N_c": 10, "record": True, "frame_id": "abc"}
     ours = parameter_event_cdr(12_000_005_000, "/fa1/sim_node", changed=changed)
     assert deserialize_message(ours, ParameterEvent) == m
@@ -402,16 +442,25 @@ def test_parameter_event_cdr_matches_rclpy():
 
 
 def test_no_rclpy_in_offline_modules():
-    code = ("import sys; import mc_ros.offline.mc_analyze, mc_ros.offline.analysis.report, mc_ros.offline.session; "
-            "from mc_ros.analysis import analyze, recording_from_arrays; import numpy as np; "
-            "t = np.arange(1, 401) * 0.005; "
-            "analyze(recording_from_arrays(t, {'x_c': np.sin(t)}), predict_=False); "
-            "assert 'rclpy' not in sys.modules, 'rclpy imported'")
-    subprocess.run([sys.executable, "-c", code], check=True, cwd=REPO, timeout=60,
-                   env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
+    code = (
+        "import sys; import mc_ros.offline.mc_analyze, mc_ros.offline.analysis.report; "
+        "import mc_ros.offline.session; "
+        "from mc_ros.analysis import analyze, recording_from_arrays; import numpy as np; "
+        "t = np.arange(1, 401) * 0.005; "
+        "analyze(recording_from_arrays(t, {'x_c': np.sin(t)}), predict_=False); "
+        "assert 'rclpy' not in sys.modules, 'rclpy imported'"
+    )
+    subprocess.run(
+        [sys.executable, "-c", code],
+        check=True,
+        cwd=REPO,
+        timeout=60,
+        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"),
+    )
 
 
 # -- review additions ----------------------------------------------------------------------------
+
 
 def test_mc_simulate_out_name_with_mcap_suffix(bags, tmp_path, capsys):
     """`mc_simulate --out x.mcap` writes the bag directory x: `mc_analyze x.mcap` reads it."""
@@ -437,11 +486,17 @@ def test_namespaced_sim_nodes_cut_only_at_their_own_events(tmp_path, capsys):
             for ns in ("/fa1", "/fa2"):
                 w.write(f"{ns}/x_c", cdr.float64(x), k * 5_000_000)
             if k == 600:
-                w.write("/parameter_events", parameter_event_cdr(
-                    k * 5_000_000, "/fa2/sim_node", changed={"v_u": 2e-6}), k * 5_000_000)
+                w.write(
+                    "/parameter_events",
+                    parameter_event_cdr(k * 5_000_000, "/fa2/sim_node", changed={"v_u": 2e-6}),
+                    k * 5_000_000,
+                )
             if k == 1000:
-                w.write("/parameter_events", parameter_event_cdr(
-                    k * 5_000_000, "/fa1/sim_node", changed={"v_u": 1e-6}), k * 5_000_000)
+                w.write(
+                    "/parameter_events",
+                    parameter_event_cdr(k * 5_000_000, "/fa1/sim_node", changed={"v_u": 1e-6}),
+                    k * 5_000_000,
+                )
     for ns, cut in (("/fa1", 5.0), ("/fa2", 3.0)):
         doc = cli_json(capsys, tmp_path / "two", "--topic", f"x_c={ns}/x_c", "--no-predict")
         assert [s["start"] for s in doc["segments"]] == [0.0, pytest.approx(cut, abs=0.01)], ns
@@ -450,9 +505,21 @@ def test_namespaced_sim_nodes_cut_only_at_their_own_events(tmp_path, capsys):
 def test_json_into_a_closed_pipe_no_traceback(bags):
     """`mc_analyze BAG --json | head -1`: the reader goes away; no traceback."""
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    p = subprocess.Popen([sys.executable, "-m", "mc_ros.offline.mc_analyze", str(bags["hopf"]), "--json",
-                          "--no-limit-cycle", "--no-ensemble"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         env=env, cwd=REPO)
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "mc_ros.offline.mc_analyze",
+            str(bags["hopf"]),
+            "--json",
+            "--no-limit-cycle",
+            "--no-ensemble",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=env,
+        cwd=REPO,
+    )
     p.stdout.close()
     _, err = p.communicate(timeout=120)
     assert b"Traceback" not in err and b"BrokenPipe" not in err, err.decode()

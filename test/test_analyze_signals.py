@@ -10,11 +10,16 @@ import math
 import numpy as np
 import pytest
 
+from mc_ros.core.params import Params
 from mc_ros.offline.analysis import (
-    CLASSES, Rule, analyze, recording_from_arrays, segment_bounds, signal_stats,
+    CLASSES,
+    Rule,
+    analyze,
+    recording_from_arrays,
+    segment_bounds,
+    signal_stats,
 )
 from mc_ros.offline.analysis.signals import PUBLIC_KEYS
-from mc_ros.core.params import Params
 
 DT = 0.005
 P = Params()  # N_c = 4, v_u = 2 v0
@@ -26,8 +31,12 @@ def grid(T):
 
 def run(t, x, **kw):
     """Class and x_c stats of arrays holding only x_c (no prediction: fast)."""
-    a = analyze(recording_from_arrays(t, {"x_c": x}, params=P), predict_=False,
-                rule=Rule(transient=0.0), **kw)
+    a = analyze(
+        recording_from_arrays(t, {"x_c": x}, params=P),
+        predict_=False,
+        rule=Rule(transient=0.0),
+        **kw,
+    )
     s = a.segments[0]
     return s.observed_class, s.stats["x_c"], s
 
@@ -99,8 +108,12 @@ def test_runaway_by_drift_and_by_force_balance():
     assert cls == "runaway" and "drifts" in seg.evidence["reason"]
     # force balance: clutches carry nothing while the motors pull
     n = t.size
-    sig = {"x_c": -2e-8 + 1e-10 * np.sin(t), "traction": np.full(n, -1e-15),
-           "n_m": np.full(n, 2.0), "y": np.full(n, 1.6e-8)}
+    sig = {
+        "x_c": -2e-8 + 1e-10 * np.sin(t),
+        "traction": np.full(n, -1e-15),
+        "n_m": np.full(n, 2.0),
+        "y": np.full(n, 1.6e-8),
+    }
     a = analyze(recording_from_arrays(t, sig, params=P), predict_=False)
     assert a.segments[0].observed_class == "runaway"
     assert a.segments[0].evidence["clutch_force_fraction"] < 0.01
@@ -139,16 +152,17 @@ def test_gaps_are_resampled_and_nan_dropped():
 def test_segmentation_rules():
     t = grid(30.0)
     x = np.full(t.size, -2e-8)
-    changes = [(0.0, {"v_u": 1.0e-6}),  # before the first sample: start parameters
-               (10.0, {"v_u": 1.2e-6, "N_c": 10}),  # two at once: one cut
-               (15.0, {"N_c": 10}),  # same value again: no cut
-               (20.0, {"v_u": 1.5e-6})]
+    changes = [
+        (0.0, {"v_u": 1.0e-6}),  # before the first sample: start parameters
+        (10.0, {"v_u": 1.2e-6, "N_c": 10}),  # two at once: one cut
+        (15.0, {"N_c": 10}),  # same value again: no cut
+        (20.0, {"v_u": 1.5e-6}),
+    ]
     rec = recording_from_arrays(t, {"x_c": x}, params=P, changes=changes)
     segs = segment_bounds(rec)
     assert [(s["start"], s["end"]) for s in segs] == [(0.0, 10.0), (10.0, 20.0), (20.0, 30.0)]
     assert segs[0]["parameters"]["v_u"] == 1.0e-6
-    assert segs[1]["parameters"]["N_c"] == 10 and segs[1]["changed"] == {"v_u": 1.2e-6,
-                                                                          "N_c": 10.0}
+    assert segs[1]["parameters"]["N_c"] == 10 and segs[1]["changed"] == {"v_u": 1.2e-6, "N_c": 10.0}
     a = analyze(rec, predict_=False)
     assert len(a.segments) == 3
     # samples at the change time belong to the new segment
@@ -194,11 +208,19 @@ def test_wild_stamp_does_not_allocate_a_huge_grid():
 def test_reset_cuts_a_segment():
     t = grid(30.0)
     x = -6e-8 + 1.4e-8 * np.sin(2 * np.pi * 7 * t)
-    rec = recording_from_arrays(t, {"x_c": x}, params=P, resets=[10.0, 20.0],
-                                changes=[(20.0, {"N_c": 6.0}), (25.0, {"N_c": 6.0})])
+    rec = recording_from_arrays(
+        t,
+        {"x_c": x},
+        params=P,
+        resets=[10.0, 20.0],
+        changes=[(20.0, {"N_c": 6.0}), (25.0, {"N_c": 6.0})],
+    )
     segs = analyze(rec, predict_=False, limit_cycle=False).to_json()["segments"]
     assert [(s["start"], s["reset"], s["changed"]) for s in segs] == [
-        (0.0, False, {}), (10.0, True, {}), (20.0, True, {"N_c": 6.0})]
+        (0.0, False, {}),
+        (10.0, True, {}),
+        (20.0, True, {"N_c": 6.0}),
+    ]
     assert segs[1]["parameters"] == segs[0]["parameters"]
     assert segs[1]["analysed_from"] > 10.0  # its own transient
     # a reset at the start amends the first segment
@@ -223,8 +245,9 @@ def test_few_noisy_cycles_are_not_called_sustained():
     base, now = Rule(coherence_cycles=0.0), Rule()
     calls = {"base": 0, "now": 0}
     for _ in range(60):
-        rec = recording_from_arrays(t, {"x_c": -6e-8 + 1e-8 * _red_noise(t.size, 0.2, rng)},
-                                    params=P)
+        rec = recording_from_arrays(
+            t, {"x_c": -6e-8 + 1e-8 * _red_noise(t.size, 0.2, rng)}, params=P
+        )
         c_base = analyze(rec, rule=base, predict_=False).segments[0]
         c_now = analyze(rec, rule=now, predict_=False).segments[0]
         calls["base"] += c_base.observed_class == "sustained_oscillation"
@@ -249,13 +272,11 @@ def test_too_few_cycles_for_the_coherence_is_not_called_decaying():
     t = grid(6.0)  # 1.75 Hz: ~7 cycles after the transient (1.8 s)
     rng = np.random.default_rng(5)
     noisy = -6e-8 + 1e-8 * (np.sin(2 * np.pi * 1.75 * t) + 0.7 * rng.standard_normal(t.size))
-    seg = analyze(recording_from_arrays(t, {"x_c": noisy}, params=P),
-                  predict_=False).segments[0]
+    seg = analyze(recording_from_arrays(t, {"x_c": noisy}, params=P), predict_=False).segments[0]
     assert seg.stats["x_c"].coherence is None
     assert seg.observed_class == "noisy_steady" and "too few" in seg.evidence["reason"]
     clean = -6e-8 + 1e-8 * np.sin(2 * np.pi * 1.75 * t)
-    seg = analyze(recording_from_arrays(t, {"x_c": clean}, params=P),
-                  predict_=False).segments[0]
+    seg = analyze(recording_from_arrays(t, {"x_c": clean}, params=P), predict_=False).segments[0]
     assert seg.stats["x_c"].clean and seg.stats["x_c"].coherence is None
     assert seg.observed_class == "sustained_oscillation"
 
@@ -266,8 +287,9 @@ def test_inconclusive_segment_neither_agrees_nor_disagrees():
     t = grid(6.0)
     rng = np.random.default_rng(5)
     x = -6e-8 + 1e-8 * (np.sin(2 * np.pi * 1.75 * t) + 0.7 * rng.standard_normal(t.size))
-    seg = analyze(recording_from_arrays(t, {"x_c": x}, params=P), limit_cycle=False,
-                  ensemble=False).segments[0]
+    seg = analyze(
+        recording_from_arrays(t, {"x_c": x}, params=P), limit_cycle=False, ensemble=False
+    ).segments[0]
     assert seg.predicted["phase"] == "US" and seg.observed_class == "noisy_steady"
     assert seg.evidence["inconclusive"] is True
     assert seg.agrees is None and seg.agreement["note"].startswith("inconclusive")

@@ -46,6 +46,7 @@ ADDRESS_SPACE = 2 << 30
 
 # -- the corpus ----------------------------------------------------------------------------
 
+
 def _chunks(data: bytes) -> list[tuple[int, int]]:
     """(offset, length) of the top-level chunk records of an MCAP file."""
     out, pos = [], len(MAGIC)
@@ -57,8 +58,9 @@ def _chunks(data: bytes) -> list[tuple[int, int]]:
     return out
 
 
-def _bag_dir(root: Path, name: str, mcap: bytes | None = None,
-             metadata_yaml: bytes | None = None) -> Path:
+def _bag_dir(
+    root: Path, name: str, mcap: bytes | None = None, metadata_yaml: bytes | None = None
+) -> Path:
     """A copy of the fixture directory, its .mcap and/or metadata.yaml replaced."""
     d = root / name
     shutil.copytree(FIXTURE, d)
@@ -75,14 +77,21 @@ def _file(root: Path, name: str, data: bytes) -> Path:
     return f
 
 
-def _rewritten(root: Path, name: str, mc_ros: dict | None = None, swap: dict | None = None,
-               schema_text: dict | None = None) -> Path:
+def _rewritten(
+    root: Path,
+    name: str,
+    mc_ros: dict | None = None,
+    swap: dict | None = None,
+    schema_text: dict | None = None,
+) -> Path:
     """The fixture written again with BagWriter: its mc_ros record updated with ``mc_ros``
     (values as given, JSON text), topic payloads replaced by another topic's (``swap``:
     topic -> topic whose bytes it carries), schema texts replaced (``schema_text``)."""
     src = read_bag(FIXTURE, keep_raw=True)
-    record = {k: v if isinstance(v, str) else json.dumps(v)
-              for k, v in src.metadata[MC_ROS_METADATA].items()}
+    record = {
+        k: v if isinstance(v, str) else json.dumps(v)
+        for k, v in src.metadata[MC_ROS_METADATA].items()
+    }
     record.update(mc_ros or {})
     swap, schema_text = swap or {}, schema_text or {}
     with BagWriter(root / name, metadata=record) as w:
@@ -113,8 +122,8 @@ def corpus(root: Path) -> dict[str, Path]:
     cases["zeroed_header"] = _file(root, "zeroed_header.mcap", b"\0" * 256 + mcap[256:])
     first_chunk = chunks[0][0]
     cases["zeroed_header_record"] = _file(
-        root, "zeroed_header_record.mcap",
-        MAGIC + b"\0" * (first_chunk - 8) + mcap[first_chunk:])
+        root, "zeroed_header_record.mcap", MAGIC + b"\0" * (first_chunk - 8) + mcap[first_chunk:]
+    )
     cases["empty"] = _file(root, "empty.mcap", b"")
     cases["text"] = _file(root, "text.mcap", b"hello, not a bag\n")
     cases["random"] = _file(root, "random.mcap", rng.bytes(5000))
@@ -128,7 +137,7 @@ def corpus(root: Path) -> dict[str, Path]:
         "yaml_list": b"- 1\n- 2\n",
         "yaml_no_files": b"rosbag2_bagfile_information: {storage_identifier: mcap}\n",
         "yaml_files_not_a_list": b"rosbag2_bagfile_information: {storage_identifier: mcap, "
-                                 b"relative_file_paths: 5}\n",
+        b"relative_file_paths: 5}\n",
         "yaml_deep": b"[" * 5000 + b"]" * 5000,
         "yaml_empty": b"",
     }.items():
@@ -149,8 +158,13 @@ def corpus(root: Path) -> dict[str, Path]:
     cases["schema_float64_carries_wrench"] = _rewritten(root, "swap_a", swap={"/x_c": "/traction"})
     cases["schema_wrench_carries_float64"] = _rewritten(root, "swap_b", swap={"/traction": "/y"})
     cases["schema_text_garbage"] = _rewritten(
-        root, "schema_garbage", schema_text={"/x_c": "this is ] not [ a definition\n",
-                                             "/parameter_events": "float64 data\n"})
+        root,
+        "schema_garbage",
+        schema_text={
+            "/x_c": "this is ] not [ a definition\n",
+            "/parameter_events": "float64 data\n",
+        },
+    )
     return cases
 
 
@@ -160,6 +174,7 @@ def damaged(tmp_path_factory):
 
 
 # -- in this process ---------------------------------------------------------------------
+
 
 def _one_line(exc: BaseException) -> str:
     text = str(exc)
@@ -211,17 +226,21 @@ def test_wrong_schemas_are_named_not_decoded(damaged):
 
     bag = read_bag(damaged["schema_float64_carries_wrench"])
     assert bag["/x_c"].values is None
-    assert any(w.startswith("/x_c: ") and "do not fit std_msgs/msg/Float64" in w
-               for w in bag.warnings)
+    assert any(
+        w.startswith("/x_c: ") and "do not fit std_msgs/msg/Float64" in w for w in bag.warnings
+    )
     with pytest.raises(Exception, match="do not fit std_msgs/msg/Float64"):
         load_recording(damaged["schema_float64_carries_wrench"])
     plan = build_plan(damaged["schema_wrench_carries_float64"])
     assert "/traction" not in [t.name for t in plan.tracks]
-    assert any(s.startswith("/traction [geometry_msgs/msg/WrenchStamped]: payloads do not "
-                            "match") for s in plan.skipped)
+    assert any(
+        s.startswith("/traction [geometry_msgs/msg/WrenchStamped]: payloads do not match")
+        for s in plan.skipped
+    )
 
 
 # -- the console scripts, as subprocesses --------------------------------------------------
+
 
 def _limits() -> None:
     resource.setrlimit(resource.RLIMIT_AS, (ADDRESS_SPACE, ADDRESS_SPACE))
@@ -232,8 +251,14 @@ def run_tool(argv: list[str], env: dict) -> tuple[int, str, float, float]:
     after :data:`WALL_GUARD_S` (status -9)."""
     with tempfile.TemporaryFile() as out:
         t0 = time.monotonic()
-        p = subprocess.Popen([sys.executable, *argv], stdout=out, stderr=subprocess.STDOUT,
-                             stdin=subprocess.DEVNULL, env=env, preexec_fn=_limits)
+        p = subprocess.Popen(
+            [sys.executable, *argv],
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            env=env,
+            preexec_fn=_limits,
+        )
         timer = threading.Timer(WALL_GUARD_S, p.kill)
         timer.start()
         try:
@@ -248,8 +273,17 @@ def run_tool(argv: list[str], env: dict) -> tuple[int, str, float, float]:
 
 
 #: Cases run through the console scripts (the rest are covered in this process).
-CLI_CASES = ("dev_zero", "empty", "text", "zeroed_header", "cut_40", "flip_0", "yaml_not_utf8",
-             "origin_1e30", "schema_float64_carries_wrench")
+CLI_CASES = (
+    "dev_zero",
+    "empty",
+    "text",
+    "zeroed_header",
+    "cut_40",
+    "flip_0",
+    "yaml_not_utf8",
+    "origin_1e30",
+    "schema_float64_carries_wrench",
+)
 
 
 def _check_tool_outcome(tool: str, name: str, rc: int, text: str, cpu: float) -> None:
@@ -271,8 +305,12 @@ def _run_cases(tool_argv, env, names, damaged):
 
 
 def test_mc_analyze_on_damaged_bags(damaged, ros_env):
-    results = _run_cases(lambda p: ["-m", "mc_ros.offline.mc_analyze", str(p), "--no-predict"],
-                         ros_env, CLI_CASES, damaged)
+    results = _run_cases(
+        lambda p: ["-m", "mc_ros.offline.mc_analyze", str(p), "--no-predict"],
+        ros_env,
+        CLI_CASES,
+        damaged,
+    )
     for name, (rc, text, cpu, _wall) in results.items():
         _check_tool_outcome("mc_analyze", name, rc, text, cpu)
     assert results["dev_zero"][0] == 2 and "not an MCAP file" in results["dev_zero"][1]
@@ -281,10 +319,17 @@ def test_mc_analyze_on_damaged_bags(damaged, ros_env):
 
 @pytest.mark.ros
 def test_mc_replay_on_damaged_bags(damaged, ros_env):
-    results = _run_cases(lambda p: ["-m", "mc_ros.ros.replay", str(p), "--rate", "1000", "-q"],
-                         ros_env, CLI_CASES, damaged)
+    results = _run_cases(
+        lambda p: ["-m", "mc_ros.ros.replay", str(p), "--rate", "1000", "-q"],
+        ros_env,
+        CLI_CASES,
+        damaged,
+    )
     for name, (rc, text, cpu, _wall) in results.items():
-        text = "\n".join(ln for ln in text.splitlines()  # its progress and loop lines
-                         if "start_ns=" not in ln and "[done]" not in ln)
+        text = "\n".join(
+            ln
+            for ln in text.splitlines()  # its progress and loop lines
+            if "start_ns=" not in ln and "[done]" not in ln
+        )
         _check_tool_outcome("mc_replay", name, rc, text, cpu)
     assert "not played: /x_c" in results["schema_float64_carries_wrench"][1]

@@ -45,8 +45,11 @@ def test_stochastic_budgeted_run_is_the_same_trajectory():
     assert sim.counters == ref_sim.counters
     got, want = sim.get_state(), ref_sim.get_state()
     for key in ("bm", "ac", "ist", "rng", "k"):
-        assert np.array_equal(got[key], want[key]) if isinstance(want[key], np.ndarray) \
-            else got[key] == want[key], key
+        assert (
+            np.array_equal(got[key], want[key])
+            if isinstance(want[key], np.ndarray)
+            else got[key] == want[key]
+        ), key
     # filament position and offset exact; the force/time integrals are summed per call
     np.testing.assert_array_equal(got["fst"][:2], want["fst"][:2])
     np.testing.assert_allclose(got["fst"], want["fst"], rtol=1e-12)
@@ -85,8 +88,9 @@ def test_meanfield_budget_discards_an_unfinished_integration():
     ref = twin.advance_samples(8)
     np.testing.assert_array_equal(got.k, np.arange(1, 9))
     for f in ("n_m", "n_c", "x_c", "y", "traction"):
-        np.testing.assert_allclose(getattr(got, f), getattr(ref, f), rtol=1e-4, atol=1e-15,
-                                   err_msg=f)
+        np.testing.assert_allclose(
+            getattr(got, f), getattr(ref, f), rtol=1e-4, atol=1e-15, err_msg=f
+        )
 
 
 def test_a_budget_below_the_call_overhead_still_progresses():

@@ -29,7 +29,7 @@ def test_kernel_with_no_motors_binds_clutches_and_carries_only_thermal_load():
     p = Params(N_m=0, N_c=20)
     s = StochasticSimulator(p, seed=3).advance(20.0)
     assert np.all(s.n_m == 0) and np.all(s.y == 0)
-    n_c = s.n_c[len(s.n_c) // 2:]
+    n_c = s.n_c[len(s.n_c) // 2 :]
     expected = p.N_c * p.k_on / (p.k_on + p.k_off)
     assert abs(n_c.mean() - expected) < 0.1 * expected
     # no motor pulls: the clutches hold the filament against thermal noise only

@@ -32,8 +32,15 @@ def _batch_stats(sim, duration, n_batches):
     for b in range(n_batches):
         sl = slice(b * m, (b + 1) * m)
         tr = s.traction[sl]
-        rows.append([s.n_m[sl].mean(), s.n_c[sl].mean(), s.y[sl].mean(), tr.mean(),
-                     cycle_frequency(tr, sim.sample_period)])
+        rows.append(
+            [
+                s.n_m[sl].mean(),
+                s.n_c[sl].mean(),
+                s.y[sl].mean(),
+                tr.mean(),
+                cycle_frequency(tr, sim.sample_period),
+            ]
+        )
     rows = np.array(rows)
     return rows.mean(axis=0), rows.std(axis=0, ddof=1) / np.sqrt(n_batches)
 
@@ -51,7 +58,8 @@ def test_halving_max_step_changes_nothing_measurable(case):
         tol = 4.0 * np.hypot(se1[i], se2[i])
         assert abs(m1[i] - m2[i]) <= tol, (
             f"{case}: {name} {m1[i]:.6g} (max_step {DEFAULT_MAX_STEP:g} s) vs {m2[i]:.6g} "
-            f"(max_step {DEFAULT_MAX_STEP / 2:g} s), tolerance {tol:.3g}")
+            f"(max_step {DEFAULT_MAX_STEP / 2:g} s), tolerance {tol:.3g}"
+        )
     if case == "cycles":
         # the cycles are there to be measured: about 0.4 Hz, a clear sawtooth
         assert 0.2 < m1[4] < 1.0

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from mc_ros.sim.kernel import motor_renewal_clamped
 from mc_ros.core.params import Params
 from mc_ros.core.stats import batch_mean_se
 from mc_ros.sim import StochasticSimulator
+from mc_ros.sim.kernel import motor_renewal_clamped
 
 T1 = Params()  # Table 1 (SI)
 
@@ -104,14 +104,13 @@ def test_filament_equipartition_with_clamped_springs():
     K = p.N_c * p.kappa_c
     dt = 0.005
     for max_step in (2e-4, 5e-3):
-        sim = StochasticSimulator(p, seed=7, sample_period=dt, max_step=max_step,
-                                  initial="bound")
+        sim = StochasticSimulator(p, seed=7, sample_period=dt, max_step=max_step, initial="bound")
         s = sim.advance(150.0)
         assert np.all(s.n_m == 0) and np.all(s.n_c == p.N_c)
         x = s.x_c
         rho_theory = math.exp(-K * dt / p.Gamma)
         # effective sample size of the variance estimate for an AR(1) series
-        n_eff = x.size * (1 - rho_theory ** 2) / (1 + rho_theory ** 2)
+        n_eff = x.size * (1 - rho_theory**2) / (1 + rho_theory**2)
         var = p.kBT / K
         assert abs(x.var() / var - 1) < 4.5 * math.sqrt(2 / n_eff)
         assert abs(x.mean()) < 4.5 * math.sqrt(var / (x.size * (1 - rho_theory) / (1 + rho_theory)))
@@ -151,8 +150,9 @@ def test_mean_motor_force_balances_mean_clutch_force(case, max_share):
 def test_runaway_stays_finite_and_is_reported():
     """Strong, fast motors against one weak clutch: clutches rupture at once and rebind, the
     filament slides; every output stays finite and the regime says runaway."""
-    p = T1.replace(N_m=100.0, N_c=1.0, v_u=2e-6, omega_a=5.0, omega_d0=5.0, F_b=1e-12,
-                   k_on=20.0, k_off=1.0)
+    p = T1.replace(
+        N_m=100.0, N_c=1.0, v_u=2e-6, omega_a=5.0, omega_d0=5.0, F_b=1e-12, k_on=20.0, k_off=1.0
+    )
     sim = StochasticSimulator(p, seed=2)
     s = sim.advance(5.0)
     for name, arr in s.as_dict().items():

@@ -23,11 +23,20 @@ def _accepted(name: str):
     spec = PARAM_SPECS[name]
     hi = spec.maximum if math.isfinite(spec.maximum) else 1.7976931348623157e308
     edges = [hi, spec.minimum if spec.min_inclusive else 5e-324, 1e-300, 1e300]
-    edges = [v for v in edges if (v >= spec.minimum if spec.min_inclusive else v > spec.minimum)
-             and v <= hi]
-    return st.one_of(st.sampled_from(edges),
-                     st.floats(min_value=spec.minimum, max_value=hi,
-                               exclude_min=not spec.min_inclusive, allow_subnormal=True))
+    edges = [
+        v
+        for v in edges
+        if (v >= spec.minimum if spec.min_inclusive else v > spec.minimum) and v <= hi
+    ]
+    return st.one_of(
+        st.sampled_from(edges),
+        st.floats(
+            min_value=spec.minimum,
+            max_value=hi,
+            exclude_min=not spec.min_inclusive,
+            allow_subnormal=True,
+        ),
+    )
 
 
 def _run(params) -> None:
@@ -37,8 +46,9 @@ def _run(params) -> None:
 
 
 @pytest.mark.parametrize("name", NUMBERS)
-@settings(max_examples=12, deadline=None, database=None,
-          suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=12, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow]
+)
 @given(data=st.data())
 def test_any_accepted_value_runs(name, data):
     value = data.draw(_accepted(name), label=name)
@@ -55,7 +65,9 @@ COUNT_MAX = int(PARAM_SPECS["N_m"].maximum)
 
 
 @settings(max_examples=10, deadline=None, database=None)
-@given(N_m=st.one_of(st.sampled_from([0, COUNT_MAX]), st.integers(0, COUNT_MAX)),
-       N_c=st.one_of(st.sampled_from([1, COUNT_MAX]), st.integers(1, COUNT_MAX)))
+@given(
+    N_m=st.one_of(st.sampled_from([0, COUNT_MAX]), st.integers(0, COUNT_MAX)),
+    N_c=st.one_of(st.sampled_from([1, COUNT_MAX]), st.integers(1, COUNT_MAX)),
+)
 def test_any_accepted_count_runs(N_m, N_c):
     _run(BASE.replace(N_m=N_m, N_c=N_c))

@@ -50,14 +50,20 @@ def default_doc(tmp_path_factory):
     would: sim_node -p record:=true for 20 s, then mc_analyze --json)."""
     d = tmp_path_factory.mktemp("default")
     bag = record_session(d / "bag", DEFAULT, duration=20.0, model="stochastic", seed=11).path
-    out = subprocess.run([sys.executable, "-m", "mc_ros.offline.mc_analyze", str(bag), "--json"],
-                         capture_output=True, text=True, cwd=REPO, timeout=300,
-                         env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
+    out = subprocess.run(
+        [sys.executable, "-m", "mc_ros.offline.mc_analyze", str(bag), "--json"],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=300,
+        env=dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"),
+    )
     assert out.returncode == 0, out.stderr
     return bag, json.loads(out.stdout)
 
 
 # -- the default node ----------------------------------------------------------------------------
+
 
 def test_default_node_reads_load_and_fail(default_doc):
     _, doc = default_doc
@@ -94,8 +100,9 @@ def test_default_node_agrees_with_the_stochastic_ensemble(default_doc):
     ens = seg["predicted_stochastic"]
     assert ens["runs"] >= 4 and ens["runs_finished"] == ens["runs"] and ens["complete"]
     assert ens["duration_s"] == pytest.approx(20.0, abs=DT)
-    assert ens["seeds"] == ensemble_seeds(seg["parameters"], seg["start"], seg["end"],
-                                          ens["runs"], recording_seed=11)
+    assert ens["seeds"] == ensemble_seeds(
+        seg["parameters"], seg["start"], seg["end"], ens["runs"], recording_seed=11
+    )
     assert 11 not in ens["seeds"]
     for q in ("n_m", "n_c", "traction", "slip_frequency_hz"):
         lo, hi = ens[q]["range"]
@@ -125,9 +132,22 @@ def test_predicted_population_is_what_mc_stability_prints(default_doc):
     the segment's parameters (the node's default here)."""
     _, doc = default_doc
     (seg,) = doc["segments"]
-    out = subprocess.run([sys.executable, "-m", "mc_ros.offline.mc_stability", "--theory",
-                          "population", "--params-file", "stochastic_cycles", "--json"],
-                         capture_output=True, text=True, cwd=REPO, timeout=120)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mc_ros.offline.mc_stability",
+            "--theory",
+            "population",
+            "--params-file",
+            "stochastic_cycles",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=120,
+    )
     assert out.returncode == 0, out.stderr
     assert seg["predicted_population"] == _finite(json.loads(out.stdout))
     assert seg["predicted_population"]["theory"] == "population"
@@ -149,6 +169,7 @@ def test_default_node_agrees_with_the_population_theory(default_doc):
 
 # -- the detector ----------------------------------------------------------------------------------
 
+
 def test_slips_coincide_with_ruptures_in_n_c():
     """The detector never sees n_c: each slip's drop coincides with a fall of n_c (a clutch
     rupture; a frictional slippage has none, rarely), and every collapse of the clutch count
@@ -167,7 +188,7 @@ def test_slips_coincide_with_ruptures_in_n_c():
         total += sl.count
         w = int(round(0.1 / DT))
         for i in np.flatnonzero((nc[1:] <= 1) & (nc[:-1] > 1)) + 1:
-            if np.max(nc[max(0, i - w):i]) >= 3:
+            if np.max(nc[max(0, i - w) : i]) >= 3:
                 collapses += 1
                 caught += bool(np.any(np.abs(sl.times - tt[i]) <= 0.1 + DT))
     assert confirmed >= 0.9 * total
@@ -184,7 +205,7 @@ def sawtooth(rng, seconds=20.0, regular=False, noise_ratio=20.0):
     while k < n:
         m = max(2, int(round((0.7 if regular else rng.gamma(4.0, 0.175)) / DT)))
         ramp = L + (20e-12 if regular else rng.uniform(14e-12, 26e-12)) * DT * np.arange(1, m + 1)
-        load[k:k + m] = ramp[: n - k]
+        load[k : k + m] = ramp[: n - k]
         k += m
         frac = 0.8 if regular else rng.uniform(0.4, 1.0)
         L = ramp[-1] * (1 - frac)
@@ -222,7 +243,7 @@ def test_regular_sawtooth_is_load_and_fail_not_sustained_oscillation():
     assert seg.observed_class == "load_and_fail"
     assert seg.slips.frequency_hz == pytest.approx(1 / 0.7, rel=0.1)
     assert seg.slips.period_cv < 0.05
-    before = analyze(rec, predict_=False, rule=Rule(min_slips=10 ** 9)).segments[0]
+    before = analyze(rec, predict_=False, rule=Rule(min_slips=10**9)).segments[0]
     assert before.observed_class == "sustained_oscillation"
 
 
@@ -235,8 +256,9 @@ def test_slip_times_are_seconds_from_the_start_of_the_recording():
     s0, s1 = a.segments
     assert s1.slips.count and s1.slips.times[0] >= s1.analysed_from >= 10.0
     assert s0.slips.times[-1] < 10.0
-    no_tr = recording_from_arrays(t, {r: v for r, v in sig.items() if r != "traction"},
-                                  params=DEFAULT)
+    no_tr = recording_from_arrays(
+        t, {r: v for r, v in sig.items() if r != "traction"}, params=DEFAULT
+    )
     seg = analyze(no_tr, predict_=False).segments[0]
     assert seg.slips.signal == "kappa_c n_c x_c" and seg.observed_class == "load_and_fail"
     only_x = recording_from_arrays(t, {"x_c": sig["x_c"]}, params=DEFAULT)
@@ -246,14 +268,16 @@ def test_slip_times_are_seconds_from_the_start_of_the_recording():
 
 # -- where there are none ------------------------------------------------------------------------
 
+
 def test_no_load_and_fail_in_red_noise():
     rng = np.random.default_rng(5)
     t = np.arange(1, 4001) * DT
     for tau in (0.05, 0.2, 0.5):
         for _ in range(3):
             e = red_noise(t.size, tau, DT, rng)
-            rec = recording_from_arrays(t, {"x_c": -6e-8 + 1e-8 * e,
-                                            "traction": -2e-11 + 5e-12 * e}, params=Params())
+            rec = recording_from_arrays(
+                t, {"x_c": -6e-8 + 1e-8 * e, "traction": -2e-11 + 5e-12 * e}, params=Params()
+            )
             seg = analyze(rec, predict_=False).segments[0]
             assert seg.observed_class != "load_and_fail"
             assert seg.slips.count == 0
@@ -264,41 +288,45 @@ def test_no_load_and_fail_in_table_1_sessions_nor_on_the_mean_field_cycle():
 
     p = Params(N_c=10, v_u=Params().v0)
     for seed in (41, 42):
-        assert one_segment(*kernel(p, seed), p, predict_=False).observed_class != \
-            "load_and_fail"
+        assert one_segment(*kernel(p, seed), p, predict_=False).observed_class != "load_and_fail"
     lc = load_params("meanfield_limit_cycle")[0]
     s = MeanFieldSimulator(lc, sample_period=DT).advance(20.0)
-    rec = recording_from_arrays(s.t, {r: getattr(s, r) for r in ROLES}, params=lc,
-                                model="meanfield")
+    rec = recording_from_arrays(
+        s.t, {r: getattr(s, r) for r in ROLES}, params=lc, model="meanfield"
+    )
     seg = analyze(rec, limit_cycle=False, ensemble=False).segments[0]
     assert seg.observed_class == "sustained_oscillation" and seg.slips.count == 0
 
 
 # -- the ensemble ----------------------------------------------------------------------------------
 
+
 def test_ensemble_is_the_same_analysis_of_kernel_runs():
     """predicted_stochastic reproduces: the runs are StochasticSimulator at the segment's
     seeds, analysed as recordings (recording_from_arrays + analyze) with its transient."""
     t, sig = kernel(DEFAULT, 51, 8.0)
-    seg = one_segment(t, sig, DEFAULT, ensemble=True, ensemble_runs=4,
-                      ensemble_budget_s=60.0)
+    seg = one_segment(t, sig, DEFAULT, ensemble=True, ensemble_runs=4, ensemble_budget_s=60.0)
     ens = seg.predicted_stochastic
     assert ens["runs_finished"] == 4 and len(set(ens["seeds"])) == 4
     rule = Rule(transient=seg.transient_s)
-    again = [one_segment(*kernel(DEFAULT, s, ens["duration_s"]), DEFAULT, predict_=False,
-                         rule=rule) for s in ens["seeds"]]
-    assert ens["n_m"]["mean"] == pytest.approx(np.mean([a.stats["n_m"].mean for a in again]),
-                                               rel=1e-12)
+    again = [
+        one_segment(*kernel(DEFAULT, s, ens["duration_s"]), DEFAULT, predict_=False, rule=rule)
+        for s in ens["seeds"]
+    ]
+    assert ens["n_m"]["mean"] == pytest.approx(
+        np.mean([a.stats["n_m"].mean for a in again]), rel=1e-12
+    )
     assert ens["slip_frequency_hz"]["mean"] == pytest.approx(
-        np.mean([a.slips.frequency_hz for a in again]), rel=1e-12)
+        np.mean([a.slips.frequency_hz for a in again]), rel=1e-12
+    )
     assert sum(ens["classes"].values()) == 4
     assert ens["classes"].get("load_and_fail", 0) == sum(
-        a.observed_class == "load_and_fail" for a in again)
+        a.observed_class == "load_and_fail" for a in again
+    )
 
 
 def test_ensemble_budget_runs_out_and_says_so(capsys, tmp_path):
-    bag = record_session(tmp_path / "b", DEFAULT, duration=6.0, model="stochastic",
-                         seed=2).path
+    bag = record_session(tmp_path / "b", DEFAULT, duration=6.0, model="stochastic", seed=2).path
     assert cli.main([str(bag), "--json", "--ensemble-budget", "0"]) == 0
     doc = json.loads(capsys.readouterr().out)
     (seg,) = doc["segments"]
@@ -323,6 +351,7 @@ def test_bad_ensemble_options_one_line_exit_2(tmp_path, capsys):
 
 
 # -- table and report ------------------------------------------------------------------------------
+
 
 def test_table_and_report_show_the_three_theories(default_doc, tmp_path, capsys):
     bag, _ = default_doc

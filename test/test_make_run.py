@@ -8,11 +8,10 @@ import signal
 import subprocess
 
 import pytest
-from geometry_msgs.msg import WrenchStamped
-from std_msgs.msg import Float64
-
 from conftest import REPO_ROOT
+from geometry_msgs.msg import WrenchStamped
 from sim_node_harness import Probe
+from std_msgs.msg import Float64
 
 VENV_NODE = REPO_ROOT / ".venv" / "bin" / "sim_node"
 

@@ -12,9 +12,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mc_ros.core import dynamics
-
-from mc_ros.core import model
+from mc_ros.core import dynamics, model
 from mc_ros.core.params import Params
 
 P = Params()
@@ -34,8 +32,12 @@ def test_appendix_c_coefficient_limits_over_fig3a_space():
     fp = model.fixed_point(d)
     assert fp.exists.all()
     A, B, C, D = model.coefficients(d, fp)
-    paper = {"A": (8.35772, 10.2638), "B": (-2.53967, 13.2611), "C": (-0.0142965, 4.15717),
-             "D": (0.0, 0.0129296)}
+    paper = {
+        "A": (8.35772, 10.2638),
+        "B": (-2.53967, 13.2611),
+        "C": (-0.0142965, 4.15717),
+        "D": (0.0, 0.0129296),
+    }
     for name, c in zip("ABCD", (A, B, C, D)):
         lo, hi = paper[name]
         if lo != 0.0:
@@ -54,11 +56,12 @@ def test_closed_form_coefficients_of_appendix_b_equal_the_jacobian_ones():
 def test_eq_pbnosp_is_the_quartic_discriminant():
     rng = np.random.default_rng(1)
     A, B, C, D = rng.normal(size=(4, 200))
-    lhs = (2 * A * D * (-9 * A ** 2 * B * C + 2 * A * B ** 3 + 3 * A * C ** 2 + 40 * B ** 2 * C)
-           + D ** 2 * (27 * A ** 4 - 144 * A ** 2 * B + 192 * A * C + 128 * B ** 2)
-           + C ** 2 * (4 * A ** 3 * C - A ** 2 * B ** 2 - 18 * A * B * C + 4 * B ** 3
-                       + 27 * C ** 2))
-    rhs = 16 * D * (B ** 4 + 9 * B * C ** 2 + 16 * D ** 2)
+    lhs = (
+        2 * A * D * (-9 * A**2 * B * C + 2 * A * B**3 + 3 * A * C**2 + 40 * B**2 * C)
+        + D**2 * (27 * A**4 - 144 * A**2 * B + 192 * A * C + 128 * B**2)
+        + C**2 * (4 * A**3 * C - A**2 * B**2 - 18 * A * B * C + 4 * B**3 + 27 * C**2)
+    )
+    rhs = 16 * D * (B**4 + 9 * B * C**2 + 16 * D**2)
     np.testing.assert_allclose(lhs - rhs, -model.discriminant(A, B, C, D), atol=1e-9)
     # and the discriminant vanishes exactly at double roots
     r = rng.normal(size=(3, 50))
@@ -159,16 +162,20 @@ def test_solvers_agree_on_the_limit_cycle():
         assert tc.amplitude_x_c == pytest.approx(ref.amplitude_x_c, rel=5e-3), m
 
 
-@pytest.mark.parametrize("N_c,v_u_tilde,phase,cls", [
-    (12.0, 12.0, "S", "steady"),
-    (10.0, 5.0, "SS", "decaying_oscillation"),
-    (10.0, 1.5, "SS", "decaying_oscillation"),
-    (4.0, 2.0, "US", "limit_cycle"),
-    (10.0, 0.9, "US", "limit_cycle"),
-    (0.9, 2.0, "U", "runaway"),  # below N_c*: no fixed point
-])
+@pytest.mark.parametrize(
+    "N_c,v_u_tilde,phase,cls",
+    [
+        (12.0, 12.0, "S", "steady"),
+        (10.0, 5.0, "SS", "decaying_oscillation"),
+        (10.0, 1.5, "SS", "decaying_oscillation"),
+        (4.0, 2.0, "US", "limit_cycle"),
+        (10.0, 0.9, "US", "limit_cycle"),
+        (0.9, 2.0, "U", "runaway"),  # below N_c*: no fixed point
+    ],
+)
 def test_trajectory_class_agrees_with_linear_prediction_away_from_boundaries(
-        N_c, v_u_tilde, phase, cls):
+    N_c, v_u_tilde, phase, cls
+):
     p = P.replace(N_c=N_c, v_u=v_u_tilde * V0)
     assert model.analyse(p).phase == phase
     with warnings.catch_warnings():
@@ -182,16 +189,21 @@ def test_vectorised_phase_grid_matches_per_point_eigenvalues():
     code, _ = model.phase_grid(P, N_c=nc, v_u=vu)
     for i in range(0, 41, 4):
         for j in range(0, 43, 3):
-            assert model.PHASE_NAMES[code[i, j]] == model.analyse(
-                P.replace(N_c=nc[i], v_u=vu[j])).phase
+            assert (
+                model.PHASE_NAMES[code[i, j]]
+                == model.analyse(P.replace(N_c=nc[i], v_u=vu[j])).phase
+            )
     assert set(np.unique(code)) == {0, 1, 2, 3}  # the Fig. 3a plane has all four phases
 
 
 def test_k_off_zero_cubic_matches_appendix_d_and_the_4d_system():
     p = P.replace(k_off=0.0, N_c=10.0, v_u=0.5e-6)
     d = p.dimensionless()
-    np.testing.assert_allclose(model.coefficients_koff0(d),
-                               model.coefficients_koff0_closed_form(d, epsilon=1.0), rtol=1e-12)
+    np.testing.assert_allclose(
+        model.coefficients_koff0(d),
+        model.coefficients_koff0_closed_form(d, epsilon=1.0),
+        rtol=1e-12,
+    )
     # the quartic factorises as cubic x (lambda + k_on~): the n_c row decouples
     a, b, c = model.coefficients_koff0(d)
     quartic = np.polymul([1, a, b, c], [1, d.k_on])
@@ -207,10 +219,16 @@ def test_k_off_zero_cubic_matches_appendix_d_and_the_4d_system():
 # -- property tests -----------------------------------------------------------------------------
 
 params_st = st.builds(
-    lambda N_c, vu, wa, kon, koff, fd: P.replace(N_c=N_c, v_u=vu, omega_a=wa, k_on=kon,
-                                                 k_off=koff, f_d=fd),
-    st.floats(1.5, 40.0), st.floats(1e-8, 2e-5), st.floats(5.0, 400.0), st.floats(0.1, 10.0),
-    st.floats(0.01, 1.0), st.floats(1.5e-12, 5e-12))
+    lambda N_c, vu, wa, kon, koff, fd: P.replace(
+        N_c=N_c, v_u=vu, omega_a=wa, k_on=kon, k_off=koff, f_d=fd
+    ),
+    st.floats(1.5, 40.0),
+    st.floats(1e-8, 2e-5),
+    st.floats(5.0, 400.0),
+    st.floats(0.1, 10.0),
+    st.floats(0.01, 1.0),
+    st.floats(1.5e-12, 5e-12),
+)
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])

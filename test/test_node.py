@@ -14,13 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-
 from conftest import REPO_ROOT
-from sim_node_harness import NodeProcess, diag_values
-
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from geometry_msgs.msg import WrenchStamped  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
+from sim_node_harness import NodeProcess, diag_values
 from std_msgs.msg import Float64  # noqa: E402
 
 from mc_ros.bag import read_bag  # noqa: E402
@@ -52,8 +50,10 @@ def subscribe_all(probe, ns=""):
 
 
 def stamps_of(probe, topic):
-    return np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
-                     for _, m in probe.received[topic]], dtype=np.int64)
+    return np.array(
+        [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in probe.received[topic]],
+        dtype=np.int64,
+    )
 
 
 def values_of(probe, topic):
@@ -65,8 +65,11 @@ def diag_values_of(status) -> dict[str, str]:
 
 
 def diags(probe, node="/sim_node"):
-    return [diag_values(m) for _, m in probe.received.get("/diagnostics", [])
-            if m.status and m.status[0].hardware_id == node]
+    return [
+        diag_values(m)
+        for _, m in probe.received.get("/diagnostics", [])
+        if m.status and m.status[0].hardware_id == node
+    ]
 
 
 def locate(sub: np.ndarray, full: np.ndarray) -> int:
@@ -74,7 +77,7 @@ def locate(sub: np.ndarray, full: np.ndarray) -> int:
     nz = np.flatnonzero(sub != 0)
     i0 = int(nz[len(nz) // 2]) if len(nz) else 0
     for cand in np.flatnonzero(full == sub[i0]) - i0:
-        if cand >= 0 and np.array_equal(full[cand:cand + len(sub)], sub):
+        if cand >= 0 and np.array_equal(full[cand : cand + len(sub)], sub):
             return int(cand)
     raise AssertionError("received samples are not a contiguous run of the recording")
 
@@ -89,8 +92,11 @@ def test_streams_rate_stamps_and_recording(probe, start_node, tmp_path):
     node = start_node("-p", "record:=true", "-p", f"record_dir:={tmp_path}")
     subscribe_all(probe)
     node.wait_for_line("recording to")
-    probe.spin_until(lambda: all(probe.count(f"/{t}") for t in FLOAT_TOPICS + ("traction",))
-                     and diags(probe), 30, "first message on every topic")
+    probe.spin_until(
+        lambda: all(probe.count(f"/{t}") for t in FLOAT_TOPICS + ("traction",)) and diags(probe),
+        30,
+        "first message on every topic",
+    )
 
     types = probe.topic_types()
     for t in FLOAT_TOPICS:
@@ -102,7 +108,7 @@ def test_streams_rate_stamps_and_recording(probe, start_node, tmp_path):
     # rate over 3 s of wall time
     start = probe.count("/traction")
     probe.spin_until(lambda: probe.count("/traction") >= start + 601, 20, "600 samples")
-    arrivals = [t for t, _ in probe.received["/traction"][start:start + 601]]
+    arrivals = [t for t, _ in probe.received["/traction"][start : start + 601]]
     rate = 600 / (arrivals[-1] - arrivals[0])
     assert abs(rate - 200.0) < 0.05 * 200.0, rate
 
@@ -125,8 +131,13 @@ def test_streams_rate_stamps_and_recording(probe, start_node, tmp_path):
 
     d = diags(probe)[-1]
     assert d["overruns"] == "0", d
-    for key in ("real_time_factor", "predicted_phase", "predicted_frequency_hz", "overruns",
-                "recording_path"):
+    for key in (
+        "real_time_factor",
+        "predicted_phase",
+        "predicted_frequency_hz",
+        "overruns",
+        "recording_path",
+    ):
         assert key in d, key
     assert d["real_time_factor"] == "1" and d["predicted_phase"] in ("S", "SS", "US", "U")
     assert d["recording_path"].startswith(str(tmp_path)) and int(d["overruns"]) >= 0
@@ -140,8 +151,9 @@ def test_streams_rate_stamps_and_recording(probe, start_node, tmp_path):
     rec = bag["traction"]
     assert np.all(np.diff(rec.log_time_ns) == PERIOD_NS)
     np.testing.assert_array_equal(rec.fields["stamp_ns"], rec.log_time_ns)
-    np.testing.assert_allclose(bag["substrate_displacement"].values, rec.values / k_s,
-                               rtol=1e-12, atol=0)
+    np.testing.assert_allclose(
+        bag["substrate_displacement"].values, rec.values / k_s, rtol=1e-12, atol=0
+    )
     # the recording holds exactly what was published
     idx = np.searchsorted(rec.log_time_ns, stamps)
     np.testing.assert_array_equal(rec.log_time_ns[idx], stamps)
@@ -185,8 +197,9 @@ def test_live_parameters_refusals_services(probe, start_node, tmp_path):
     node = start_node("-p", "record:=true", "-p", f"record_dir:={tmp_path}")
     subscribe_all(probe)
     probe.subscribe("/clock", Clock, depth=10, reliable=False)
-    probe.spin_until(lambda: probe.count("/n_c") >= 20 and probe.count("/traction") >= 20,
-                     30, "streams")
+    probe.spin_until(
+        lambda: probe.count("/n_c") >= 20 and probe.count("/traction") >= 20, 30, "streams"
+    )
     (n_c_start,) = probe.get_parameters("/sim_node", ["N_c"])
 
     # --- N_c lowered: takes effect at the next tick, is logged, n_c follows
@@ -205,9 +218,19 @@ def test_live_parameters_refusals_services(probe, start_node, tmp_path):
 
     # --- bad updates: refused with a reason naming the parameter and the allowed range
     before = probe.count("/traction")
-    bad = [("N_c", 0), ("N_c", 10**7), ("N_c", 2.5), ("v_u", math.nan), ("v_u", math.inf),
-           ("v_u", "fast"), ("v_u", -1e-6), ("omega_a", 0.0), ("publish_rate", 500.0),
-           ("real_time_factor", 0.0), ("model", "meanfield")]
+    bad = [
+        ("N_c", 0),
+        ("N_c", 10**7),
+        ("N_c", 2.5),
+        ("v_u", math.nan),
+        ("v_u", math.inf),
+        ("v_u", "fast"),
+        ("v_u", -1e-6),
+        ("omega_a", 0.0),
+        ("publish_rate", 500.0),
+        ("real_time_factor", 0.0),
+        ("model", "meanfield"),
+    ]
     for name, value in bad:
         (r,) = probe.set_parameters("/sim_node", [(name, value)])
         assert not r.successful, (name, value)
@@ -273,8 +296,14 @@ def test_live_parameters_refusals_services(probe, start_node, tmp_path):
     bag = read_bag(one_bag(tmp_path))
     assert bag.recovery.complete
     changes = [(c.name, c.value) for c in bag.parameter_changes]
-    assert changes == [("N_c", 1), ("N_c", 12), ("v_u", 2e-6), ("real_time_factor", 2.0),
-                       ("real_time_factor", 1.0), ("seed", 123)], changes
+    assert changes == [
+        ("N_c", 1),
+        ("N_c", 12),
+        ("v_u", 2e-6),
+        ("real_time_factor", 2.0),
+        ("real_time_factor", 1.0),
+        ("seed", 123),
+    ], changes
     t_nc = bag["n_c"].log_time_ns
     c1, c12 = bag.parameter_changes[0].log_time_ns, bag.parameter_changes[1].log_time_ns
     assert c1 in set(t_nc.tolist()) and c12 in set(t_nc.tolist())
@@ -328,25 +357,42 @@ def test_meanfield_preset_namespace_recording_errors(probe, start_node, tmp_path
     not_a_dir = tmp_path / "file"
     not_a_dir.write_text("x")
     preset = REPO_ROOT / "config" / "meanfield_limit_cycle.yaml"
-    node = start_node("--params-file", str(preset), "-r", "__ns:=/fa1",
-                      "-p", "record:=true", "-p", f"record_dir:={not_a_dir}")
+    node = start_node(
+        "--params-file",
+        str(preset),
+        "-r",
+        "__ns:=/fa1",
+        "-p",
+        "record:=true",
+        "-p",
+        f"record_dir:={not_a_dir}",
+    )
     subscribe_all(probe, ns="/fa1")
     # unwritable directory: clear error on the log and /diagnostics, record back to false
     node.wait_for_line(r"recording stopped: .*file")
-    probe.spin_until(lambda: probe.count("/fa1/x_c") > 10 and diags(probe, "/fa1/sim_node"),
-                     30, "streams under /fa1")
+    probe.spin_until(
+        lambda: probe.count("/fa1/x_c") > 10 and diags(probe, "/fa1/sim_node"),
+        30,
+        "streams under /fa1",
+    )
     types = probe.topic_types()
     assert "/fa1/x_c" in types and "/x_c" not in types and "/fa1/traction" in types
     assert probe.get_parameters("/fa1/sim_node", ["record", "model", "N_c", "v_u"]) == [
-        False, "meanfield", 4, 1.23475e-6]
-    probe.spin_until(lambda: diags(probe, "/fa1/sim_node")[-1]["recording_error"], 5,
-                     "recording error on /diagnostics")
+        False,
+        "meanfield",
+        4,
+        1.23475e-6,
+    ]
+    probe.spin_until(
+        lambda: diags(probe, "/fa1/sim_node")[-1]["recording_error"],
+        5,
+        "recording error on /diagnostics",
+    )
     d = diags(probe, "/fa1/sim_node")[-1]
     assert d["predicted_phase"] == "US" and abs(float(d["predicted_frequency_hz"]) - 7.07) < 0.1
 
     # recording into a good directory, live
-    res = probe.set_parameters("/fa1/sim_node", [("record_dir", str(tmp_path)),
-                                                 ("record", True)])
+    res = probe.set_parameters("/fa1/sim_node", [("record_dir", str(tmp_path)), ("record", True)])
     assert all(r.successful for r in res)
     node.wait_for_line("recording to")
 
@@ -380,9 +426,13 @@ def test_cannot_keep_up_is_said_on_diagnostics_and_log(probe, start_node):
     probe.subscribe("/diagnostics", DiagnosticArray, depth=10)
 
     def warned():
-        return [m.status[0] for _, m in probe.received.get("/diagnostics", [])
-                if m.status and m.status[0].hardware_id == "/sim_node"
-                and "cannot keep up" in m.status[0].message]
+        return [
+            m.status[0]
+            for _, m in probe.received.get("/diagnostics", [])
+            if m.status
+            and m.status[0].hardware_id == "/sim_node"
+            and "cannot keep up" in m.status[0].message
+        ]
 
     probe.spin_until(lambda: warned(), 40, "a 'cannot keep up' status on /diagnostics")
     status = warned()[-1]
@@ -418,11 +468,10 @@ def test_sigkill_leaves_recoverable_bag(start_node, ros_env, tmp_path):
     assert bag.mc_ros["model"] == "stochastic"
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["-p", "N_c:=0"], "N_c"),
-    (["-p", "model:=quantum"], "model"),
-    (["-p", "v_u:=fast"], "v_u"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [(["-p", "N_c:=0"], "N_c"), (["-p", "model:=quantum"], "model"), (["-p", "v_u:=fast"], "v_u")],
+)
 def test_bad_startup_parameters_exit_2(start_node, args, needle):
     node = start_node(*args)
     assert node.proc.wait(timeout=30) == 2
@@ -432,12 +481,16 @@ def test_bad_startup_parameters_exit_2(start_node, args, needle):
     assert len(lines) == 1 and needle in lines[0], out
 
 
-@pytest.mark.parametrize("model, extreme", [
-    ("meanfield", {"Gamma": 1e-30}),              # the ODE crawls: minutes per sample
-    ("stochastic", {"k_on": 1e10, "k_off": 1e10}),  # ~1e11 events per simulated second
-])
-def test_extreme_parameters_slow_the_stream_never_freeze_the_node(probe, start_node, tmp_path,
-                                                                    model, extreme):
+@pytest.mark.parametrize(
+    "model, extreme",
+    [
+        ("meanfield", {"Gamma": 1e-30}),  # the ODE crawls: minutes per sample
+        ("stochastic", {"k_on": 1e10, "k_off": 1e10}),  # ~1e11 events per simulated second
+    ],
+)
+def test_extreme_parameters_slow_the_stream_never_freeze_the_node(
+    probe, start_node, tmp_path, model, extreme
+):
     from mc_ros.core.params import Params, load_params
 
     sane = Params() if model == "meanfield" else load_params("stochastic_cycles")[0]
@@ -448,8 +501,11 @@ def test_extreme_parameters_slow_the_stream_never_freeze_the_node(probe, start_n
     subscribe_all(probe)
 
     def budget_warnings():
-        return [m.status[0] for _, m in probe.received.get("/diagnostics", [])
-                if m.status and "compute budget" in m.status[0].message]
+        return [
+            m.status[0]
+            for _, m in probe.received.get("/diagnostics", [])
+            if m.status and "compute budget" in m.status[0].message
+        ]
 
     probe.spin_until(lambda: budget_warnings(), 40, "the compute-budget WARN on /diagnostics")
     status = budget_warnings()[0]

@@ -1,9 +1,8 @@
 """sim_node's recorded /parameter_events decode with an independent, strict CDR reader."""
 
 from rosbags.highlevel import AnyReader
-from std_msgs.msg import Float64
-
 from sim_node_harness import NodeProcess
+from std_msgs.msg import Float64
 
 
 def test_recorded_parameter_events_decode_with_rosbags(ros_env, probe, tmp_path):
@@ -28,6 +27,12 @@ def test_recorded_parameter_events_decode_with_rosbags(ros_env, probe, tmp_path)
         assert ev.node == "/sim_node"
         for p in ev.changed_parameters:
             v = p.value
-            got.append((p.name, {1: v.bool_value, 2: v.integer_value, 3: v.double_value,
-                                 4: v.string_value}[v.type]))
+            got.append(
+                (
+                    p.name,
+                    {1: v.bool_value, 2: v.integer_value, 3: v.double_value, 4: v.string_value}[
+                        v.type
+                    ],
+                )
+            )
     assert got == changes

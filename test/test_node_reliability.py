@@ -21,16 +21,14 @@ import time
 
 import numpy as np
 import pytest
+from conftest import REPO_ROOT, TEST_DIR
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from conftest import REPO_ROOT, TEST_DIR
-from sim_node_harness import ChildProcess, InProcessNode, NodeProcess
-
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from sim_node_harness import ChildProcess, InProcessNode, NodeProcess
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
 from mc_ros.core.params import PARAM_SPECS, Params  # noqa: E402
@@ -88,8 +86,13 @@ def accepted(name: str) -> st.SearchStrategy:
     if "fp_range" not in entry:  # a switch (compliant_substrate)
         return st.booleans()
     lo, hi = entry["fp_range"]
-    return st.floats(min_value=lo, max_value=hi, exclude_min=not spec.min_inclusive,
-                     allow_nan=False, allow_infinity=False)
+    return st.floats(
+        min_value=lo,
+        max_value=hi,
+        exclude_min=not spec.min_inclusive,
+        allow_nan=False,
+        allow_infinity=False,
+    )
 
 
 def edges(name: str) -> list:
@@ -107,8 +110,11 @@ def progressed(live: InProcessNode, k0: int, b0: int) -> bool:
     """Samples computed with the new value, or ticks that used their compute budget on it
     (running slowly), or a simulator failure."""
     v = live.values()
-    return (int(v["samples"]) >= k0 + 3 or int(v["budget_exceeded"]) >= b0 + 3
-            or bool(v["simulation_error"]))
+    return (
+        int(v["samples"]) >= k0 + 3
+        or int(v["budget_exceeded"]) >= b0 + 3
+        or bool(v["simulation_error"])
+    )
 
 
 def run_value(live: InProcessNode, name: str, value) -> dict[str, str]:
@@ -127,9 +133,11 @@ def run_value(live: InProcessNode, name: str, value) -> dict[str, str]:
     return seen
 
 
-HYPOTHESIS = dict(deadline=None, derandomize=True,
-                  suppress_health_check=[HealthCheck.too_slow,
-                                         HealthCheck.function_scoped_fixture])
+HYPOTHESIS = dict(
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
 
 
 # --- item 1: every accepted value runs --------------------------------------------------------
@@ -170,8 +178,9 @@ def test_meanfield_survives_every_accepted_value(meanfield, name, data):
 def test_every_accepted_real_time_factor_runs(stochastic, factor):
     r = stochastic.set("real_time_factor", factor)
     assert r.successful, r.reason
-    stochastic.spin_until(lambda: stochastic.values()["real_time_factor"] == f"{factor:g}", 10,
-                          "the factor applied")
+    stochastic.spin_until(
+        lambda: stochastic.values()["real_time_factor"] == f"{factor:g}", 10, "the factor applied"
+    )
     status = stochastic.next_status()
     assert status.level != ERROR, status.message
     assert values_of(status)["real_time_factor"] == f"{factor:g}"
@@ -179,8 +188,10 @@ def test_every_accepted_real_time_factor_runs(stochastic, factor):
 
 
 @settings(max_examples=8, **HYPOTHESIS)
-@given(seed=st.integers(0, 2**32 - 1),
-       frame_id=st.text(st.characters(blacklist_categories=("Cc", "Cs")), max_size=40))
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    frame_id=st.text(st.characters(blacklist_categories=("Cc", "Cs")), max_size=40),
+)
 def test_every_accepted_seed_and_frame_id_runs(stochastic, seed, frame_id):
     assert stochastic.set("seed", seed).successful
     assert stochastic.set("frame_id", frame_id).successful
@@ -192,8 +203,10 @@ def test_every_accepted_seed_and_frame_id_runs(stochastic, seed, frame_id):
 
 
 @settings(max_examples=3, **HYPOTHESIS)
-@given(publish_rate=st.one_of(st.sampled_from([1.0, 10000.0]), st.floats(1.0, 10000.0)),
-       tick_rate=st.one_of(st.sampled_from([1.0, 100.0]), st.floats(1.0, 100.0)))
+@given(
+    publish_rate=st.one_of(st.sampled_from([1.0, 10000.0]), st.floats(1.0, 10000.0)),
+    tick_rate=st.one_of(st.sampled_from([1.0, 100.0]), st.floats(1.0, 100.0)),
+)
 def test_every_accepted_publish_and_tick_rate_runs(fresh, publish_rate, tick_rate):
     live = fresh({"publish_rate": publish_rate, "tick_rate": tick_rate})
     live.spin_until(lambda: int(live.values()["samples"]) >= 1, 30, "the first sample")
@@ -221,16 +234,21 @@ def test_replaced_non_finite_values_warn_naming_the_signal(fresh):
     live = fresh({"k_s": 5e-324})  # substrate_displacement = traction / k_s overflows
 
     def warned():
-        return [s for s in (m.status[0] for m in live.diagnostics)
-                if "non-finite values replaced by 0" in s.message]
+        return [
+            s
+            for s in (m.status[0] for m in live.diagnostics)
+            if "non-finite values replaced by 0" in s.message
+        ]
 
     live.spin_until(warned, 20, "the non-finite WARN")
     status = warned()[-1]
     assert status.level == WARN, status
     assert "substrate_displacement" in status.message.split("replaced by 0")[1], status.message
     v = live.values()
-    assert v["non_finite_signals"].startswith("substrate_displacement=") and \
-        int(v["non_finite_replaced"]) > 0, v
+    assert (
+        v["non_finite_signals"].startswith("substrate_displacement=")
+        and int(v["non_finite_replaced"]) > 0
+    ), v
 
 
 # --- item 4: names and exact ranges -----------------------------------------------------------
@@ -240,15 +258,20 @@ def test_unknown_and_empty_names_are_refused_naming_them(stochastic):
         (r,) = stochastic.call(SetParameters, "set_parameters", req).results
         assert not r.successful
         assert f"unknown parameter {name!r}" in r.reason and "\n" not in r.reason, r.reason
-    names = stochastic.call(ListParameters, "list_parameters",
-                            ListParameters.Request()).result.names
+    names = stochastic.call(
+        ListParameters, "list_parameters", ListParameters.Request()
+    ).result.names
     assert "" not in names and "foo" not in names
 
 
 def test_ranges_are_checked_exactly(stochastic, fresh):
-    for name, value in (("real_time_factor", 1000.0001), ("real_time_factor", 0.0009999999),
-                        ("real_time_factor", math.nextafter(1000.0, math.inf)),
-                        ("v_u", 1.0000001), ("v_b", math.nextafter(1.0, 2.0))):
+    for name, value in (
+        ("real_time_factor", 1000.0001),
+        ("real_time_factor", 0.0009999999),
+        ("real_time_factor", math.nextafter(1000.0, math.inf)),
+        ("v_u", 1.0000001),
+        ("v_b", math.nextafter(1.0, 2.0)),
+    ):
         r = stochastic.set(name, value)
         assert not r.successful, (name, value)
         assert name in r.reason and "allowed" in r.reason, r.reason
@@ -310,9 +333,11 @@ def test_missing_params_file_is_one_line_exit_2(start, tmp_path):
 
 # --- item 14: the default preset cannot be found ----------------------------------------------
 def test_missing_default_preset_is_said_and_exits(start, ros_env):
-    code = ("import sys; import mc_ros.ros.parameters as p; "
-            "p.DEFAULT_STOCHASTIC_PRESET = 'mc_ros_no_such_preset'; "
-            "from mc_ros.ros.node import main; sys.exit(main(sys.argv))")
+    code = (
+        "import sys; import mc_ros.ros.parameters as p; "
+        "p.DEFAULT_STOCHASTIC_PRESET = 'mc_ros_no_such_preset'; "
+        "from mc_ros.ros.node import main; sys.exit(main(sys.argv))"
+    )
     env = dict(ros_env, PYTHONPATH=os.pathsep.join([str(REPO_ROOT), ros_env.get("PYTHONPATH", "")]))
     node = start(argv=[sys.executable, "-c", code], env=env)
     one_line_exit_2(node, "default", "'mc_ros_no_such_preset'")
@@ -329,8 +354,11 @@ def test_same_name_twice_is_warned_and_unknown_start_parameter(start, probe):
         node.wait_for_line(r"WARN.*2 nodes named /sim_node on the graph", timeout=30)
 
     def flagged():
-        return [m.status[0] for _, m in probe.received.get("/diagnostics", [])
-                if m.status and "2 nodes named /sim_node" in m.status[0].message]
+        return [
+            m.status[0]
+            for _, m in probe.received.get("/diagnostics", [])
+            if m.status and "2 nodes named /sim_node" in m.status[0].message
+        ]
 
     probe.spin_until(flagged, 20, "the duplicate on /diagnostics")
     status = flagged()[-1]
@@ -346,8 +374,9 @@ def test_service_burst_of_200_is_answered(start, probe):
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     reset = probe.node.create_client(Trigger, "/sim_node/reset", qos_profile=qos)
     pause = probe.node.create_client(SetBool, "/sim_node/pause", qos_profile=qos)
-    probe.spin_until(lambda: reset.service_is_ready() and pause.service_is_ready(), 30,
-                     "the services")
+    probe.spin_until(
+        lambda: reset.service_is_ready() and pause.service_is_ready(), 30, "the services"
+    )
     futures = []
     for i in range(100):
         futures.append(reset.call_async(Trigger.Request()))
@@ -372,8 +401,9 @@ def test_services_answer_within_1_s_at_every_factor(start, probe, ros_env, tmp_p
         streams.wait_for_match("READY", timeout=60)
         get = probe.node.create_client(GetParameters, "/sim_node/get_parameters")
         put = probe.node.create_client(SetParameters, "/sim_node/set_parameters")
-        probe.spin_until(lambda: get.service_is_ready() and put.service_is_ready(), 30,
-                         "the parameter services")
+        probe.spin_until(
+            lambda: get.service_is_ready() and put.service_is_ready(), 30, "the parameter services"
+        )
 
         def timed(client, request) -> float:
             t = time.monotonic()
@@ -382,8 +412,9 @@ def test_services_answer_within_1_s_at_every_factor(start, probe, ros_env, tmp_p
 
         report = []
         for factor in (1000.0, 0.001, 1.0, 1000.0, 31.6, 1.0):
-            req = SetParameters.Request(parameters=[
-                Parameter("real_time_factor", value=factor).to_parameter_msg()])
+            req = SetParameters.Request(
+                parameters=[Parameter("real_time_factor", value=factor).to_parameter_msg()]
+            )
             t_set = timed(put, req)
             calls = [timed(get, GetParameters.Request(names=["N_c"])) for _ in range(20)]
             report.append((factor, round(t_set, 3), round(float(np.percentile(calls, 95)), 3)))

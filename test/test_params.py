@@ -6,8 +6,15 @@ from pathlib import Path
 import pytest
 import yaml
 
-from mc_ros.core.params import (PARAM_SPECS, ParameterError, Params, list_presets, load_params,
-                           parse_overrides, read_params_file)
+from mc_ros.core.params import (
+    PARAM_SPECS,
+    ParameterError,
+    Params,
+    list_presets,
+    load_params,
+    parse_overrides,
+    read_params_file,
+)
 
 CONFIG = Path(__file__).resolve().parent.parent / "config"
 
@@ -41,11 +48,18 @@ def test_dimensionless_values_follow_appendix_a_definitions():
     assert d.v_u == pytest.approx(1e-6 / p.v0)
 
 
-@pytest.mark.parametrize("name,value,fragment", [
-    ("k_on", -1.0, "k_on"), ("Gamma", 0.0, "Gamma"), ("N_c", math.nan, "N_c"),
-    ("v_u", math.inf, "v_u"), ("f_s", "4.96e-12", "expected a number"),
-    ("N_m", True, "expected a number"), ("N_c", 1e9, "N_c"),
-])
+@pytest.mark.parametrize(
+    "name,value,fragment",
+    [
+        ("k_on", -1.0, "k_on"),
+        ("Gamma", 0.0, "Gamma"),
+        ("N_c", math.nan, "N_c"),
+        ("v_u", math.inf, "v_u"),
+        ("f_s", "4.96e-12", "expected a number"),
+        ("N_m", True, "expected a number"),
+        ("N_c", 1e9, "N_c"),
+    ],
+)
 def test_bad_values_are_refused_with_name_value_and_range(name, value, fragment):
     with pytest.raises(ParameterError) as exc:
         Params().replace(**{name: value})
@@ -85,7 +99,10 @@ def test_every_preset_is_a_ros2_parameter_file_that_loads():
             # them the same way)
             kind = bool if spec.boolean else int if spec.count else float
             assert type(value) is kind or (kind is float and isinstance(value, float)), (
-                path.name, key, value)
+                path.name,
+                key,
+                value,
+            )
         load_params(path)  # validates
 
 
@@ -111,8 +128,10 @@ def test_params_file_errors_name_the_file(tmp_path):
 
 def test_node_specific_section_overrides_wildcard(tmp_path):
     f = tmp_path / "p.yaml"
-    f.write_text("/**:\n  ros__parameters:\n    N_c: 4\n    v_u: 1.0e-6\n"
-                 "sim_node:\n  ros__parameters:\n    N_c: 12\n")
+    f.write_text(
+        "/**:\n  ros__parameters:\n    N_c: 4\n    v_u: 1.0e-6\n"
+        "sim_node:\n  ros__parameters:\n    N_c: 12\n"
+    )
     p, _ = load_params(f)
     assert p.N_c == 12 and p.v_u == 1e-6
 
@@ -120,12 +139,23 @@ def test_node_specific_section_overrides_wildcard(tmp_path):
 def test_substrate_presets_load_with_the_switch_on():
     """config/chan_odde_2008.yaml, soft_substrate.yaml and stiff_substrate.yaml (issue 11):
     Chan & Odde's values, the substrate compliant; every other preset keeps it off."""
-    for name, k_s in (("chan_odde_2008", 1e-3), ("soft_substrate", 5e-4),
-                      ("stiff_substrate", 5e-2)):
+    for name, k_s in (
+        ("chan_odde_2008", 1e-3),
+        ("soft_substrate", 5e-4),
+        ("stiff_substrate", 5e-2),
+    ):
         p, _ = load_params(name)
         assert p.compliant_substrate is True and p.k_s == k_s
         assert (p.N_m, p.N_c, p.f_s, p.v_u, p.k_on, p.k_off, p.F_b, p.kappa_c) == (
-            75, 75, 2e-12, 1.2e-7, 1.0, 0.1, 2e-12, 5e-3)
+            75,
+            75,
+            2e-12,
+            1.2e-7,
+            1.0,
+            0.1,
+            2e-12,
+            5e-3,
+        )
     for path in CONFIG.glob("*.yaml"):
         if path.stem not in ("chan_odde_2008", "soft_substrate", "stiff_substrate"):
             assert load_params(path)[0].compliant_substrate is False, path.name

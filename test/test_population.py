@@ -36,13 +36,15 @@ def node_default() -> Params:
 
 
 def koff0(v_u: float) -> Params:
-    return Params().replace(k_off=0.0, omega_a=3.5, omega_d0=3.5, f_d=2.4e-12, N_c=2.0,
-                            N_m=100.0, v_u=v_u)
+    return Params().replace(
+        k_off=0.0, omega_a=3.5, omega_d0=3.5, f_d=2.4e-12, N_c=2.0, N_m=100.0, v_u=v_u
+    )
 
 
 # ------------------------------------------------------------------------------------------
 # exact solutions and convergence
 # ------------------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("V", [-1e-9, -1e-7, -3e-6])
 def test_clutch_steady_state_matches_exact_formula(V):
@@ -94,8 +96,9 @@ def test_force_balance_and_fields():
     assert s.filament_velocity < 0 and s.traction < 0 and s.x_c < 0
 
 
-@pytest.mark.parametrize("make", [lambda: table1(N_c=4.0, v_u=2 * Params().v0), node_default],
-                         ids=["table1", "node"])
+@pytest.mark.parametrize(
+    "make", [lambda: table1(N_c=4.0, v_u=2 * Params().v0), node_default], ids=["table1", "node"]
+)
 def test_refined_eigenvalues_equal_dense(make):
     p = make()
     s = P.steady_states(p)[0]
@@ -163,8 +166,7 @@ def test_no_hopf_point_for_koff_positive_along_v_u():
 def test_phase_diagram_grid_and_progress():
     p = Params()
     seen = []
-    d = P.phase_diagram(p, [4.0, 20.0], [0.5 * p.v0, 2 * p.v0], processes=1,
-                        progress=seen.append)
+    d = P.phase_diagram(p, [4.0, 20.0], [0.5 * p.v0, 2 * p.v0], processes=1, progress=seen.append)
     assert d["phase"].shape == (2, 2) and set(d["phase"].ravel()) <= {"S", "SS"}
     assert seen == [1, 2, 3, 4] and np.all(d["leading_real"] < 0)
 
@@ -172,6 +174,7 @@ def test_phase_diagram_grid_and_progress():
 # ------------------------------------------------------------------------------------------
 # time integration
 # ------------------------------------------------------------------------------------------
+
 
 def test_integration_returns_to_stable_steady_state():
     p = node_default()
@@ -218,8 +221,12 @@ def test_kernel_s30_agrees_with_stable_steady_state(name):
     sim.advance(5.0)
     smp = sim.advance(30.0)
     fp = P.analyse(p)["fixed_point"]
-    for f, v in (("n_m", smp.n_m / s), ("n_c", smp.n_c / s), ("y", smp.y),
-                 ("traction", smp.traction / s)):
+    for f, v in (
+        ("n_m", smp.n_m / s),
+        ("n_c", smp.n_c / s),
+        ("y", smp.y),
+        ("traction", smp.traction / s),
+    ):
         b = v[: len(v) // 20 * 20].reshape(20, -1).mean(1)
         se = b.std(ddof=1) / math.sqrt(20)
         assert abs(v.mean() - fp[f]) <= 0.03 * abs(fp[f]) + 4 * se, (f, v.mean(), fp[f], se)
@@ -229,18 +236,33 @@ def test_kernel_s30_agrees_with_stable_steady_state(name):
 # interfaces: mc_stability --theory population, mc_simulate --model population, the simulator
 # ------------------------------------------------------------------------------------------
 
+
 def _cli(module: str, *args: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", module, *args], capture_output=True,
-                          text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", module, *args], capture_output=True, text=True, timeout=timeout
+    )
 
 
 def test_mc_stability_theory_population_json():
-    r = _cli("mc_ros.offline.mc_stability", "--theory", "population", "--params-file",
-             "stochastic_cycles", "--json")
+    r = _cli(
+        "mc_ros.offline.mc_stability",
+        "--theory",
+        "population",
+        "--params-file",
+        "stochastic_cycles",
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     d = json.loads(r.stdout)
-    assert set(d) >= {"theory", "phase", "eigenvalues", "oscillation_frequency_hz",
-                      "fixed_point", "steady_states", "coefficients"}
+    assert set(d) >= {
+        "theory",
+        "phase",
+        "eigenvalues",
+        "oscillation_frequency_hz",
+        "fixed_point",
+        "steady_states",
+        "coefficients",
+    }
     assert d["theory"] == "population" and d["phase"] == "SS" and d["coefficients"] is None
     assert len(d["eigenvalues"]) == 8 and set(d["fixed_point"]) == FP_KEYS
     assert d == json.loads(json.dumps(P.analyse(node_default())))  # exactly analyse(p)
@@ -249,8 +271,7 @@ def test_mc_stability_theory_population_json():
 
 @pytest.mark.parametrize("args, needle", [(["v_u=0"], "v_u"), (["N_m=0", "v_u=0"], None)])
 def test_mc_stability_population_no_steady_state_is_clear(args, needle):
-    r = _cli("mc_ros.offline.mc_stability", "--theory", "population", *args, "--json",
-             timeout=60)
+    r = _cli("mc_ros.offline.mc_stability", "--theory", "population", *args, "--json", timeout=60)
     assert r.returncode == 0 and "Traceback" not in r.stderr
     d = json.loads(r.stdout)
     if needle:
@@ -260,22 +281,38 @@ def test_mc_stability_population_no_steady_state_is_clear(args, needle):
 
 
 def test_mc_stability_population_bad_parameter_is_usage_error():
-    r = _cli("mc_ros.offline.mc_stability", "--theory", "population", "N_c=-1", "--json",
-             timeout=60)
+    r = _cli(
+        "mc_ros.offline.mc_stability", "--theory", "population", "N_c=-1", "--json", timeout=60
+    )
     assert r.returncode == 2 and "N_c" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_mc_stability_population_boundaries_and_table():
-    r = _cli("mc_ros.offline.mc_stability", "--theory", "population", "--boundaries",
-             "N_c=4", f"v_u={2 * Params().v0}")
+    r = _cli(
+        "mc_ros.offline.mc_stability",
+        "--theory",
+        "population",
+        "--boundaries",
+        "N_c=4",
+        f"v_u={2 * Params().v0}",
+    )
     assert r.returncode == 0, r.stderr
     assert "phase                     SS" in r.stdout and "Hopf v_u [m/s]            -" in r.stdout
 
 
 def test_mc_simulate_model_population(tmp_path):
     out = tmp_path / "pop.npz"
-    r = _cli("mc_ros.offline.mc_simulate", "--model", "population", "--params-file",
-             "stochastic_cycles", "--duration", "2", "--out", str(out))
+    r = _cli(
+        "mc_ros.offline.mc_simulate",
+        "--model",
+        "population",
+        "--params-file",
+        "stochastic_cycles",
+        "--duration",
+        "2",
+        "--out",
+        str(out),
+    )
     assert r.returncode == 0, r.stderr
     assert r.stdout.startswith("population: 400 samples")
     z = np.load(out)
@@ -309,6 +346,7 @@ def test_population_simulator_interface():
 # sim_node's /diagnostics
 # ------------------------------------------------------------------------------------------
 
+
 @pytest.mark.ros
 def test_node_diagnostics_population_keys(ros_env):
     from diagnostic_msgs.msg import DiagnosticArray
@@ -323,20 +361,29 @@ def test_node_diagnostics_population_keys(ros_env):
             msgs = [diag_values(m) for _, m in probe.received.get("/diagnostics", [])]
             return msgs[-1] if msgs else {}
 
-        probe.spin_until(lambda: last().get("predicted_phase_population") not in
-                         (None, "pending"), 60, "the population prediction")
+        probe.spin_until(
+            lambda: last().get("predicted_phase_population") not in (None, "pending"),
+            60,
+            "the population prediction",
+        )
         d = last()
         expected = P.analyse(node_default())
         assert d["predicted_phase_population"] == expected["phase"]
-        assert abs(float(d["predicted_traction_population"])
-                   - expected["fixed_point"]["traction"]) < 1e-3 * 21e-12
+        assert (
+            abs(float(d["predicted_traction_population"]) - expected["fixed_point"]["traction"])
+            < 1e-3 * 21e-12
+        )
         (r,) = probe.set_parameters("/sim_node", [("N_c", 8)])
         assert r.successful, r.reason
         want = P.analyse(node_default().replace(N_c=8.0))["fixed_point"]["traction"]
-        probe.spin_until(lambda: last().get("predicted_traction_population") not in
-                         (None, "pending") and abs(float(last()["predicted_traction_population"])
-                                                   - want) < 1e-3 * abs(want), 60,
-                         "the population prediction after N_c = 8")
+        probe.spin_until(
+            lambda: (
+                last().get("predicted_traction_population") not in (None, "pending")
+                and abs(float(last()["predicted_traction_population"]) - want) < 1e-3 * abs(want)
+            ),
+            60,
+            "the population prediction after N_c = 8",
+        )
     finally:
         probe.close()
         node.stop()

@@ -12,7 +12,13 @@ import pytest
 import yaml
 
 from mc_ros.bag import (
-    BagError, BagWriter, RecordingError, cdr, mc_ros_metadata, message_definition, read_bag,
+    BagError,
+    BagWriter,
+    RecordingError,
+    cdr,
+    mc_ros_metadata,
+    message_definition,
+    read_bag,
     write_samples,
 )
 from mc_ros.bag.msgdefs import SEPARATOR
@@ -25,22 +31,37 @@ def fake_samples(n, k0=1, seed=0):
     rng = np.random.default_rng(seed)
     k = np.arange(k0, k0 + n, dtype=np.int64)
     return types.SimpleNamespace(
-        t=k * 0.005, k=k, n_m=rng.integers(0, 100, n).astype(float),
-        n_c=rng.integers(0, 4, n).astype(float), x_c=rng.normal(0, 1e-8, n),
-        y=rng.normal(0, 1e-8, n), traction=rng.normal(-1e-12, 1e-13, n),
-        substrate_displacement=rng.normal(-1e-9, 1e-10, n), events=[])
+        t=k * 0.005,
+        k=k,
+        n_m=rng.integers(0, 100, n).astype(float),
+        n_c=rng.integers(0, 4, n).astype(float),
+        x_c=rng.normal(0, 1e-8, n),
+        y=rng.normal(0, 1e-8, n),
+        traction=rng.normal(-1e-12, 1e-13, n),
+        substrate_displacement=rng.normal(-1e-9, 1e-10, n),
+        events=[],
+    )
 
 
 @pytest.fixture
 def bag(tmp_path):
     s = fake_samples(2000)
     path = tmp_path / "session"
-    write_samples(str(path), s, sample_period=0.005, params={"N_c": 4.0, "v_u": 1e-6}, seed=7,
-                  model="stochastic", t0_ns=T0, namespace="/fa1")
+    write_samples(
+        str(path),
+        s,
+        sample_period=0.005,
+        params={"N_c": 4.0, "v_u": 1e-6},
+        seed=7,
+        model="stochastic",
+        t0_ns=T0,
+        namespace="/fa1",
+    )
     return path, s
 
 
 # -- CDR ------------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("frame", ["substrate", "", "a", "abcdefgh", "ü-frame"])
 def test_cdr_matches_rclpy(frame):
@@ -62,8 +83,8 @@ def test_cdr_matches_rclpy(frame):
     # equal except for the alignment padding after frame_id, which rmw leaves uninitialised
     n = 4 + 12 + len(frame.encode()) + 1
     pad = (-(n - 4)) % 8
-    assert len(ours) == len(ref) and ours[:n] == ref[:n] and ours[n + pad:] == ref[n + pad:]
-    assert ours[n:n + pad] == b"\0" * pad
+    assert len(ours) == len(ref) and ours[:n] == ref[:n] and ours[n + pad :] == ref[n + pad :]
+    assert ours[n : n + pad] == b"\0" * pad
     assert deserialize_message(ours, WrenchStamped) == m
     back = cdr.decode_wrench_stamped([serialize_message(m)] * 3)
     assert back["frame_id"] == [frame] * 3 and back["stamp_ns"][0] == stamp
@@ -85,15 +106,21 @@ def test_stamps_exact_integer_spacing():
 
 def test_message_definition_has_nested_types():
     text = message_definition("geometry_msgs/msg/WrenchStamped")
-    assert text.startswith(Path(
-        __import__("sys").prefix, "share/geometry_msgs/msg/WrenchStamped.msg").read_text())
-    for dep in ("geometry_msgs/Wrench", "geometry_msgs/Vector3", "std_msgs/Header",
-                "builtin_interfaces/Time"):
+    assert text.startswith(
+        Path(__import__("sys").prefix, "share/geometry_msgs/msg/WrenchStamped.msg").read_text()
+    )
+    for dep in (
+        "geometry_msgs/Wrench",
+        "geometry_msgs/Vector3",
+        "std_msgs/Header",
+        "builtin_interfaces/Time",
+    ):
         assert f"{SEPARATOR}MSG: {dep}\n" in text
     assert text.count(SEPARATOR) == 4
 
 
 # -- our bag through independent readers ------------------------------------------------------
+
 
 def test_layout_and_metadata(bag):
     path, s = bag
@@ -106,8 +133,9 @@ def test_layout_and_metadata(bag):
     assert meta["starting_time"]["nanoseconds_since_epoch"] == T0 + 5_000_000
     assert meta["duration"]["nanoseconds"] == (len(s.k) - 1) * 5_000_000
     names = {t["topic_metadata"]["name"]: t for t in meta["topics_with_message_count"]}
-    assert set(names) == {"/fa1/" + n for n in
-                          ("n_m", "n_c", "x_c", "y", "substrate_displacement", "traction")}
+    assert set(names) == {
+        "/fa1/" + n for n in ("n_m", "n_c", "x_c", "y", "substrate_displacement", "traction")
+    }
     tm = names["/fa1/traction"]["topic_metadata"]
     assert tm["type"] == "geometry_msgs/msg/WrenchStamped"
     assert tm["serialization_format"] == "cdr"
@@ -131,8 +159,12 @@ def test_layout_and_metadata(bag):
         md = {m.name: m.metadata for m in reader.iter_metadata()}
         # indexed (seeking) reading with a time window uses chunk and message indexes
         st = stamp_function(T0, 200.0)(1, len(s.k))
-        got = [m.log_time for _, _, m in reader.iter_messages(
-            topics=["/fa1/x_c"], start_time=st[100], ending_before=st[200])]
+        got = [
+            m.log_time
+            for _, _, m in reader.iter_messages(
+                topics=["/fa1/x_c"], start_time=st[100], ending_before=st[200]
+            )
+        ]
         assert got == st[100:200]
     from mcap.stream_reader import StreamReader
 
@@ -216,8 +248,7 @@ def test_parameter_events_and_segments(tmp_path):
 
         return bytes(serialize_message(ev))
 
-    meta = mc_ros_metadata({"N_c": 4.0, "v_u": 1e-6}, seed=1, model="meanfield",
-                           stamp_origin_ns=0)
+    meta = mc_ros_metadata({"N_c": 4.0, "v_u": 1e-6}, seed=1, model="meanfield", stamp_origin_ns=0)
     with BagWriter(tmp_path / "b", metadata=meta) as w:
         w.add_topic("/x_c", cdr.FLOAT64)
         w.add_topic("/parameter_events", "rcl_interfaces/msg/ParameterEvent")
@@ -238,6 +269,7 @@ def test_parameter_events_and_segments(tmp_path):
 
 # -- independent writer -> our reader ---------------------------------------------------------
 
+
 def test_reads_bag_written_by_rosbags(tmp_path):
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
@@ -249,8 +281,11 @@ def test_reads_bag_written_by_rosbags(tmp_path):
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         conn = w.add_connection("/x_c", "std_msgs/msg/Float64", typestore=ts)
         for i, v in enumerate(x):
-            w.write(conn, 10**9 + i * 5_000_000, ts.serialize_cdr(Float64(data=float(v)),
-                                                                 "std_msgs/msg/Float64"))
+            w.write(
+                conn,
+                10**9 + i * 5_000_000,
+                ts.serialize_cdr(Float64(data=float(v)), "std_msgs/msg/Float64"),
+            )
     b = read_bag(path)
     np.testing.assert_array_equal(b["x_c"].values, x)
     assert b.recovery.complete and b.mc_ros == {}
@@ -258,6 +293,7 @@ def test_reads_bag_written_by_rosbags(tmp_path):
 
 
 # -- truncation / crash -------------------------------------------------------------------------
+
 
 def _crashed_copy(tmp_path, n_flushed, n_unflushed):
     """State of the disk after a SIGKILL: what was flushed, without summary/footer."""
@@ -290,8 +326,9 @@ def _ramp_bag_bytes(tmp_path, chunk_size: int) -> bytes:
     path = tmp_path / "b"
     with BagWriter(path, flush_interval=3600, chunk_size=chunk_size) as w:
         w.add_topic("/x_c", cdr.FLOAT64)
-        w.write_many("/x_c", cdr.float64_batch(np.arange(3000.0)),
-                     stamp_function(0, 200.0)(1, 3000))
+        w.write_many(
+            "/x_c", cdr.float64_batch(np.arange(3000.0)), stamp_function(0, 200.0)(1, 3000)
+        )
     return (path / "b_0.mcap").read_bytes()
 
 
@@ -382,8 +419,9 @@ def test_metadata_yaml_text_matches_bag_metadata(tmp_path, name):
     w.flush()
     on_disk = yaml.safe_load((tmp_path / name / "metadata.yaml").read_text())
     assert on_disk == {"rosbag2_bagfile_information": w.bag_metadata()}
-    assert on_disk["rosbag2_bagfile_information"]["topics_with_message_count"][0][
-        "message_count"] == 2
+    assert (
+        on_disk["rosbag2_bagfile_information"]["topics_with_message_count"][0]["message_count"] == 2
+    )
     w.close()
     from rosbags.highlevel import AnyReader
 
@@ -395,7 +433,7 @@ def test_damaged_chunk_is_skipped_and_reported(tmp_path):
     data = bytearray(_ramp_bag_bytes(tmp_path, 4000))
     for where, first in ((len(data) // 2, False), (200, True)):  # a middle chunk, the first one
         bad = bytearray(data)
-        bad[where:where + 64] = b"\xff" * 64
+        bad[where : where + 64] = b"\xff" * 64
         f = tmp_path / f"bad{where}.mcap"
         f.write_bytes(bytes(bad))
         b = read_bag(f)
@@ -430,7 +468,7 @@ def test_lazy_raw_reads_the_same_bytes(tmp_path, bag):
     crashed = _crashed_copy(tmp_path, 1000, 300)
     assert len(_same_lazy_and_eager(crashed)["x_c"]) == 1000
     data = bytearray(_ramp_bag_bytes(tmp_path, 4000))
-    data[len(data) // 2:len(data) // 2 + 64] = b"\xff" * 64
+    data[len(data) // 2 : len(data) // 2 + 64] = b"\xff" * 64
     (tmp_path / "bad.mcap").write_bytes(bytes(data))
     assert 2000 < len(_same_lazy_and_eager(tmp_path / "bad.mcap")["x_c"]) < 3000
     from mcap.writer import Writer
@@ -442,8 +480,9 @@ def test_lazy_raw_reads_the_same_bytes(tmp_path, bag):
         sid = w.register_schema("std_msgs/msg/Float64", "ros2msg", b"float64 data")
         cid = w.register_channel("/x_c", "cdr", sid)
         for i in range(50):
-            w.add_message(cid, log_time=i * 5_000_000, data=cdr.float64(float(i)),
-                          publish_time=i * 5_000_000)
+            w.add_message(
+                cid, log_time=i * 5_000_000, data=cdr.float64(float(i)), publish_time=i * 5_000_000
+            )
         w.finish()
     assert len(_same_lazy_and_eager(flat)["x_c"]) == 50
 
@@ -463,12 +502,19 @@ def _read_in_child(path: str, timeout: float = 30.0):
     def limit():
         resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))
 
-    code = ("import sys\nfrom mc_ros.bag import BagError, read_bag\n"
-            "try:\n    b = read_bag(sys.argv[1])\nexcept BagError as e:\n"
-            "    print('BagError:', e)\nelse:\n    print('messages:', b.message_count)\n")
+    code = (
+        "import sys\nfrom mc_ros.bag import BagError, read_bag\n"
+        "try:\n    b = read_bag(sys.argv[1])\nexcept BagError as e:\n"
+        "    print('BagError:', e)\nelse:\n    print('messages:', b.message_count)\n"
+    )
     try:
-        p = subprocess.run([sys.executable, "-c", code, path], capture_output=True, text=True,
-                           timeout=timeout, preexec_fn=limit)
+        p = subprocess.run(
+            [sys.executable, "-c", code, path],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            preexec_fn=limit,
+        )
     except subprocess.TimeoutExpired:
         return None, f"no answer within {timeout:g} s"
     return p.returncode, p.stdout + p.stderr
@@ -477,8 +523,9 @@ def _read_in_child(path: str, timeout: float = 30.0):
 def test_endless_device_is_refused_by_its_magic_without_reading_it():
     t0 = time.monotonic()
     rc, out = _read_in_child("/dev/zero")
-    assert rc == 0 and out.strip() == ("BagError: '/dev/zero' is not an MCAP file (bad magic) "
-                                      "(not a regular file)"), out
+    assert rc == 0 and out.strip() == (
+        "BagError: '/dev/zero' is not an MCAP file (bad magic) (not a regular file)"
+    ), out
     assert time.monotonic() - t0 < 20
     rc, out = _read_in_child("/dev/null")
     assert rc == 0 and "is empty" in out, out
@@ -512,8 +559,9 @@ def test_metadata_yaml_not_utf8_falls_back_to_the_mcap(tmp_path):
     b = read_bag(d)
     assert b.message_count == read_bag(FIXTURE).message_count
     assert b.rosbag2_metadata is not None  # (from the rosbag2 record in the .mcap)
-    assert any("metadata.yaml: not UTF-8 text" in w and "using the .mcap files" in w
-               for w in b.warnings), b.warnings
+    assert any(
+        "metadata.yaml: not UTF-8 text" in w and "using the .mcap files" in w for w in b.warnings
+    ), b.warnings
     from mc_ros.offline.analysis import load_recording
 
     rec = load_recording(d)
@@ -532,8 +580,9 @@ def _with_mc_ros(tmp_path, name, **record):
 
 @pytest.mark.parametrize("value", ["1e30", str(10**30), "-5", "NaN", "Infinity", "soon", "true"])
 def test_stamp_origin_that_is_no_time_stamp_is_ignored_with_a_warning(tmp_path, value):
-    path = _with_mc_ros(tmp_path, "b", stamp_origin_ns=value, first_sample="3",
-                        publish_rate="200.0")
+    path = _with_mc_ros(
+        tmp_path, "b", stamp_origin_ns=value, first_sample="3", publish_rate="200.0"
+    )
     b = read_bag(path)
     first = int(b["x_c"].log_time_ns[0])
     assert b.origin_ns == first and b["x_c"].t[0] == 0.0
@@ -549,8 +598,10 @@ def test_stamp_origin_that_is_no_time_stamp_is_ignored_with_a_warning(tmp_path, 
 def test_first_sample_that_gives_no_stamp_is_ignored_with_a_warning(tmp_path):
     from mc_ros.offline.analysis import load_recording
 
-    for name, record in {"huge": {"first_sample": str(10**30), "publish_rate": "200.0"},
-                         "slow": {"first_sample": "5", "publish_rate": "1e-300"}}.items():
+    for name, record in {
+        "huge": {"first_sample": str(10**30), "publish_rate": "200.0"},
+        "slow": {"first_sample": "5", "publish_rate": "1e-300"},
+    }.items():
         path = _with_mc_ros(tmp_path, name, stamp_origin_ns=str(T0), **record)
         rec = load_recording(path)
         assert rec.origin_ns == T0, name
@@ -564,16 +615,23 @@ def test_damaged_message_records_are_skipped_and_reported(tmp_path):
     with open(flat, "wb") as f:
         w = Writer(f, use_chunking=False)
         w.start(profile="ros2")
-        cid = w.register_channel("/x_c", "cdr", w.register_schema(
-            cdr.FLOAT64, "ros2msg", message_definition(cdr.FLOAT64).encode()))
+        cid = w.register_channel(
+            "/x_c",
+            "cdr",
+            w.register_schema(cdr.FLOAT64, "ros2msg", message_definition(cdr.FLOAT64).encode()),
+        )
         for i in range(20):
-            w.add_message(cid, log_time=(i + 1) * 5_000_000, data=cdr.float64(float(i)),
-                          publish_time=(i + 1) * 5_000_000)
+            w.add_message(
+                cid,
+                log_time=(i + 1) * 5_000_000,
+                data=cdr.float64(float(i)),
+                publish_time=(i + 1) * 5_000_000,
+            )
         w.finish()
     data = bytearray(flat.read_bytes())
     stamp = (6 * 5_000_000).to_bytes(8, "little")  # message 5: its log time beyond int64
     at = data.index(stamp)
-    data[at:at + 8] = b"\xff" * 8
+    data[at : at + 8] = b"\xff" * 8
     (tmp_path / "bad.mcap").write_bytes(bytes(data))
     b = read_bag(tmp_path / "bad.mcap")
     assert b["x_c"].values.tolist() == [float(i) for i in range(20) if i != 5]
@@ -596,8 +654,10 @@ def test_payloads_of_another_type_are_not_decoded(tmp_path):
     b = read_bag(path)
     assert b["/x_c"].values is None and b["/traction"].values is None
     assert b["/y"].values.tolist() == list(map(float, range(50)))
-    assert ("/x_c: 50 of 50 payloads do not fit std_msgs/msg/Float64 (76 bytes; the 12 bytes "
-            "of std_msgs/msg/Float64); not decoded") in b.warnings, b.warnings
+    assert (
+        "/x_c: 50 of 50 payloads do not fit std_msgs/msg/Float64 (76 bytes; the 12 bytes "
+        "of std_msgs/msg/Float64); not decoded"
+    ) in b.warnings, b.warnings
     assert any(w.startswith("/traction: 50 of 50 payloads do not fit") for w in b.warnings)
     with pytest.raises(RecordingInputError, match="x_c.*payloads do not fit"):
         load_recording(path)
@@ -616,13 +676,16 @@ def test_payload_layouts_match_rclpy_serialization():
 
     from mc_ros.bag.payloads import layout
 
-    for cls, msgtype, fixed in ((Float64, cdr.FLOAT64, True), (Clock, cdr.CLOCK, True),
-                                (WrenchStamped, cdr.WRENCH_STAMPED, False),
-                                (ParameterEvent, "rcl_interfaces/msg/ParameterEvent", False),
-                                (DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray", False),
-                                (String, "std_msgs/msg/String", False),
-                                (Imu, "sensor_msgs/msg/Imu", False),
-                                (JointState, "sensor_msgs/msg/JointState", False)):
+    for cls, msgtype, fixed in (
+        (Float64, cdr.FLOAT64, True),
+        (Clock, cdr.CLOCK, True),
+        (WrenchStamped, cdr.WRENCH_STAMPED, False),
+        (ParameterEvent, "rcl_interfaces/msg/ParameterEvent", False),
+        (DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray", False),
+        (String, "std_msgs/msg/String", False),
+        (Imu, "sensor_msgs/msg/Imu", False),
+        (JointState, "sensor_msgs/msg/JointState", False),
+    ):
         lay = layout(msgtype, message_definition(msgtype))
         size = len(serialize_message(cls()))
         assert lay is not None and lay.fixed == fixed, msgtype

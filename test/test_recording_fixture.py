@@ -52,7 +52,7 @@ def test_decoded_values_match(both):
 
 def test_parameter_event_and_metadata_record(both):
     ours, ref, _ = both
-    (t, _, ev), = ref["/parameter_events"]
+    ((t, _, ev),) = ref["/parameter_events"]
     (ch,) = ours.parameter_changes
     assert (ch.log_time_ns, ch.node, ch.kind) == (t, ev.node, "changed")
     (p,) = ev.changed_parameters

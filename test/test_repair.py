@@ -31,7 +31,7 @@ def killed_copy(tmp_path: Path, fraction: float = 0.6) -> Path:
     shutil.copytree(FIXTURE, d)
     mcap = next(d.glob("*.mcap"))
     data = mcap.read_bytes()
-    mcap.write_bytes(data[:int(len(data) * fraction)])
+    mcap.write_bytes(data[: int(len(data) * fraction)])
     return d
 
 
@@ -42,8 +42,10 @@ def seeking_reader_messages(mcap: Path) -> list:
     with open(mcap, "rb") as f:
         reader = make_reader(f)
         assert reader.get_summary() is not None
-        return [(c.topic, m.log_time, m.publish_time, m.data)
-                for _, c, m in reader.iter_messages(log_time_order=True)]
+        return [
+            (c.topic, m.log_time, m.publish_time, m.data)
+            for _, c, m in reader.iter_messages(log_time_order=True)
+        ]
 
 
 def same_content(a, b) -> None:
@@ -77,9 +79,12 @@ def test_killed_recording_is_rewritten_into_a_bag_every_reader_opens(tmp_path, c
     assert "metadata records: mc_ros" in text
     assert "lost: " in text and "bytes at the end unreadable" in text
     counted = yaml.safe_load((FIXTURE / "metadata.yaml").read_text())[
-        "rosbag2_bagfile_information"]["message_count"]
-    assert f"metadata.yaml had counted {counted} messages at its last update: at least " \
-           f"{counted - n} not recovered" in text
+        "rosbag2_bagfile_information"
+    ]["message_count"]
+    assert (
+        f"metadata.yaml had counted {counted} messages at its last update: at least "
+        f"{counted - n} not recovered" in text
+    )
     assert f"wrote {out} (metadata.yaml, repaired_0.mcap with summary and footer)" in text
     # a valid bag: summary, footer, metadata.yaml, the mc_ros record
     assert sorted(p.name for p in out.iterdir()) == ["metadata.yaml", "repaired_0.mcap"]
@@ -121,8 +126,10 @@ def test_resets_other_records_and_a_lost_mc_ros_record(tmp_path):
         w.add_topic("/x_c", cdr.FLOAT64)
         for i in range(100):
             w.write("/x_c", cdr.float64(i), 10**9 + i * 10**7)
-        w.add_metadata(RESET_METADATA, {"log_time_ns": str(10**9 + 50 * 10**7), "k": "51",
-                                        "seed": "4", "node": "/sim_node"})
+        w.add_metadata(
+            RESET_METADATA,
+            {"log_time_ns": str(10**9 + 50 * 10**7), "k": "51", "seed": "4", "node": "/sim_node"},
+        )
         w.add_metadata("lab", {"operator": "ada"})
     report = repair_bag(path, tmp_path / "out")
     assert report.metadata_records == ["mc_ros", f"{RESET_METADATA} x1", "lab"]
@@ -136,16 +143,18 @@ def test_resets_other_records_and_a_lost_mc_ros_record(tmp_path):
     with open(bare, "wb") as f:
         mw = Writer(f)
         mw.start(profile="ros2", library="test")
-        cid = mw.register_channel("/x_c", "cdr", mw.register_schema(
-            cdr.FLOAT64, "ros2msg", b"float64 data\n"))
+        cid = mw.register_channel(
+            "/x_c", "cdr", mw.register_schema(cdr.FLOAT64, "ros2msg", b"float64 data\n")
+        )
         for i in range(10):
             mw.add_message(cid, log_time=i * 10**7, data=cdr.float64(i), publish_time=i * 10**7 + 1)
         mw.finish()
     report = repair_bag(bare, tmp_path / "bare_out")
     assert any("no mc_ros metadata record in the input" in n for n in report.notes)
     assert read_bag(tmp_path / "bare_out").mc_ros["format"] == "mc_ros.recording/1"
-    pubs = [pub for _, _, pub, _ in seeking_reader_messages(tmp_path / "bare_out" /
-                                                            "bare_out_0.mcap")]
+    pubs = [
+        pub for _, _, pub, _ in seeking_reader_messages(tmp_path / "bare_out" / "bare_out_0.mcap")
+    ]
     assert pubs == [i * 10**7 + 1 for i in range(10)]
 
 
@@ -155,7 +164,7 @@ def test_damaged_chunk_is_reported_lost_the_rest_kept(tmp_path):
     mcap = next(d.glob("*.mcap"))
     data = bytearray(mcap.read_bytes())
     at = data.index(b"zstd") + 200  # (inside the first chunk's compressed records)
-    data[at:at + 32] = b"\xff" * 32
+    data[at : at + 32] = b"\xff" * 32
     mcap.write_bytes(bytes(data))
     report = repair_bag(d, tmp_path / "out")
     assert any("bad chunk at byte" in line for line in report.lost), report.lost
@@ -163,14 +172,20 @@ def test_damaged_chunk_is_reported_lost_the_rest_kept(tmp_path):
     assert len(seeking_reader_messages(tmp_path / "out" / "out_0.mcap")) == report.messages
 
 
-@pytest.mark.parametrize("case", ["missing", "not_mcap", "dev_zero", "cut_before_channel",
-                                  "out_exists", "out_inside_in"])
+@pytest.mark.parametrize(
+    "case", ["missing", "not_mcap", "dev_zero", "cut_before_channel", "out_exists", "out_inside_in"]
+)
 def test_bad_input_or_output_exits_2_with_one_line(case, tmp_path, capsys):
     mcap = next(FIXTURE.glob("*.mcap"))
     src, out = tmp_path / "in.mcap", tmp_path / "out"
-    expect = {"missing": "no such file", "not_mcap": "not an MCAP file",
-              "dev_zero": "not an MCAP file", "cut_before_channel": "truncated",
-              "out_exists": "exists already", "out_inside_in": "outside"}[case]
+    expect = {
+        "missing": "no such file",
+        "not_mcap": "not an MCAP file",
+        "dev_zero": "not an MCAP file",
+        "cut_before_channel": "truncated",
+        "out_exists": "exists already",
+        "out_inside_in": "outside",
+    }[case]
     if case == "not_mcap":
         src.write_text("hello\n")
     elif case == "dev_zero":
@@ -196,11 +211,19 @@ def test_console_script_and_mc_analyze_points_to_it(tmp_path):
     killed = killed_copy(tmp_path)
     exe = Path(sys.executable).with_name("mc_repair")
     assert exe.is_file(), "mc_repair console script not installed (make venv)"
-    p = subprocess.run([str(exe), str(killed), str(tmp_path / "fixed")], capture_output=True,
-                       text=True, timeout=120)
+    p = subprocess.run(
+        [str(exe), str(killed), str(tmp_path / "fixed")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 0 and "recovered" in p.stdout, p.stdout + p.stderr
-    err = subprocess.run([sys.executable, "-m", "mc_ros.offline.mc_analyze", str(killed),
-                          "--no-predict"], capture_output=True, text=True, timeout=120).stderr
+    err = subprocess.run(
+        [sys.executable, "-m", "mc_ros.offline.mc_analyze", str(killed), "--no-predict"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    ).stderr
     assert f"`mc_repair {killed} OUT` rewrites what was recovered into a valid bag" in err, err
 
 
@@ -212,14 +235,15 @@ def test_a_writer_killed_with_sigkill(tmp_path):
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
-    code = ("import sys, time\nfrom mc_ros.bag import BagWriter, cdr\n"
-            "w = BagWriter(sys.argv[1], flush_interval=0.2)\nw.add_topic('/x_c', cdr.FLOAT64)\n"
-            "i = 0\nwhile True:\n    w.write('/x_c', cdr.float64(i), 10**9 + i * 5_000_000)\n"
-            "    i += 1\n    if i == 300:\n        print('WRITING', flush=True)\n"
-            "    time.sleep(0.001)\n")
+    code = (
+        "import sys, time\nfrom mc_ros.bag import BagWriter, cdr\n"
+        "w = BagWriter(sys.argv[1], flush_interval=0.2)\nw.add_topic('/x_c', cdr.FLOAT64)\n"
+        "i = 0\nwhile True:\n    w.write('/x_c', cdr.float64(i), 10**9 + i * 5_000_000)\n"
+        "    i += 1\n    if i == 300:\n        print('WRITING', flush=True)\n"
+        "    time.sleep(0.001)\n"
+    )
     bag = tmp_path / "live"
-    p = subprocess.Popen([sys.executable, "-c", code, str(bag)], stdout=subprocess.PIPE,
-                         text=True)
+    p = subprocess.Popen([sys.executable, "-c", code, str(bag)], stdout=subprocess.PIPE, text=True)
     try:
         assert p.stdout.readline().strip() == "WRITING"
         time.sleep(0.5)

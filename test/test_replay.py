@@ -51,8 +51,9 @@ def _subscriber(argv: list[str]) -> int:
     signal.signal(signal.SIGINT, lambda *a: stop.append(1))
     signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("replay_test_subscriber", enable_rosout=False,
-                             start_parameter_services=False)
+    node = rclpy.create_node(
+        "replay_test_subscriber", enable_rosout=False, start_parameter_services=False
+    )
     import importlib
 
     subs = []
@@ -65,8 +66,7 @@ def _subscriber(argv: list[str]) -> int:
         if mode == "best_effort":
             qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
         elif mode == "keep_all":
-            qos = QoSProfile(history=HistoryPolicy.KEEP_ALL,
-                             reliability=ReliabilityPolicy.RELIABLE)
+            qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
         else:
             qos = QoSProfile(depth=50000, reliability=ReliabilityPolicy.RELIABLE)
         s = node.create_subscription(cls, topic, lambda m: None, qos, raw=True)
@@ -127,11 +127,16 @@ if __name__ == "__main__" and len(sys.argv) > 1 and sys.argv[1] == "refused":
 # tests
 # =============================================================================================
 import pytest  # noqa: E402
-
 from sim_node_harness import ChildProcess  # noqa: E402
+
 from mc_ros.bag import BagWriter, cdr, read_bag  # noqa: E402
 from mc_ros.ros.replay import (  # noqa: E402
-    ReplayError, build_plan, main, parse_offered_qos, parse_remaps, resolve_qos,
+    ReplayError,
+    build_plan,
+    main,
+    parse_offered_qos,
+    parse_remaps,
+    resolve_qos,
 )
 
 
@@ -147,8 +152,9 @@ class Proc(ChildProcess):
         env = dict(env)
         env["PYTHONUNBUFFERED"] = "1"
         env["PYTHONPATH"] = os.pathsep.join(
-            [str(REPO), str(TEST_DIR)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep)
-                                          if p])
+            [str(REPO), str(TEST_DIR)]
+            + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+        )
         super().__init__([sys.executable] + list(argv), env, REPO)
 
     def text(self) -> str:
@@ -205,6 +211,7 @@ def spec(bag, topic):
 
 # -- the fixture ------------------------------------------------------------------------------
 
+
 def test_fixture_is_a_small_real_sim_node_session(fixture_bag):
     b = fixture_bag
     size = sum(f.stat().st_size for f in FIXTURE.iterdir())
@@ -226,6 +233,7 @@ def test_fixture_is_a_small_real_sim_node_session(fixture_bag):
 
 # -- plans (no ROS graph) -------------------------------------------------------------------
 
+
 def test_plan_merges_every_message_in_log_time_order(fixture_bag):
     plan = build_plan(FIXTURE)
     b = fixture_bag
@@ -240,15 +248,30 @@ def test_plan_merges_every_message_in_log_time_order(fixture_bag):
 
 
 def test_plan_topics_offset_remap(fixture_bag):
-    plan = build_plan(FIXTURE, topics=["traction", "/x_c"], remaps=parse_remaps(["x_c:=/fa1/x_c"]),
-                      start_offset=1.0)
-    assert [(t.name, t.out_name) for t in plan.tracks] == [("/x_c", "/fa1/x_c"),
-                                                          ("/traction", "/traction")]
+    plan = build_plan(
+        FIXTURE,
+        topics=["traction", "/x_c"],
+        remaps=parse_remaps(["x_c:=/fa1/x_c"]),
+        start_offset=1.0,
+    )
+    assert [(t.name, t.out_name) for t in plan.tracks] == [
+        ("/x_c", "/fa1/x_c"),
+        ("/traction", "/traction"),
+    ]
     t0 = int(fixture_bag["/traction"].log_time_ns[0])
-    assert plan.t_start_ns == min(int(fixture_bag[t].log_time_ns[0]) for t in fixture_bag.topics
-                                  if len(fixture_bag[t]) and t in ("/x_c", "/traction")) + 10**9
+    assert (
+        plan.t_start_ns
+        == min(
+            int(fixture_bag[t].log_time_ns[0])
+            for t in fixture_bag.topics
+            if len(fixture_bag[t]) and t in ("/x_c", "/traction")
+        )
+        + 10**9
+    )
     assert plan.log_times[0] >= t0 + 10**9
-    assert plan.tracks[1].count == int(np.sum(fixture_bag["/traction"].log_time_ns >= plan.t_start_ns))
+    assert plan.tracks[1].count == int(
+        np.sum(fixture_bag["/traction"].log_time_ns >= plan.t_start_ns)
+    )
     with pytest.raises(ReplayError, match="none of the --topics"):
         build_plan(FIXTURE, topics=["/nope"])
     with pytest.raises(ReplayError, match="nothing to play"):
@@ -271,8 +294,9 @@ def test_plan_skips_a_channel_that_is_not_cdr(tmp_path):
         cdr_ch = w.register_channel("/a", "cdr", sid)
         json_ch = w.register_channel("/j", "json", w.register_schema("J", "jsonschema", b"{}"))
         for i in range(3):
-            w.add_message(cdr_ch, log_time=i * 10**6, data=cdr.float64(float(i)),
-                          publish_time=i * 10**6)
+            w.add_message(
+                cdr_ch, log_time=i * 10**6, data=cdr.float64(float(i)), publish_time=i * 10**6
+            )
             w.add_message(json_ch, log_time=i * 10**6 + 1, data=b"{}", publish_time=i * 10**6)
         w.finish()
     bag = read_bag(path)
@@ -298,9 +322,11 @@ def _swapped_bag(path: Path) -> Path:
 def test_plan_skips_a_channel_whose_payloads_do_not_fit_its_type(tmp_path):
     plan = build_plan(_swapped_bag(tmp_path / "swapped"))
     assert [t.name for t in plan.tracks] == ["/y"] and len(plan) == 50
-    assert plan.skipped == ["/x_c [std_msgs/msg/Float64]: payloads do not match the type: 50 of "
-                            "50 payloads do not fit std_msgs/msg/Float64 (76 bytes; the 12 "
-                            "bytes of std_msgs/msg/Float64)"]
+    assert plan.skipped == [
+        "/x_c [std_msgs/msg/Float64]: payloads do not match the type: 50 of "
+        "50 payloads do not fit std_msgs/msg/Float64 (76 bytes; the 12 "
+        "bytes of std_msgs/msg/Float64)"
+    ]
     with pytest.raises(ReplayError, match="nothing to play.*payloads do not match"):
         build_plan(tmp_path / "swapped", topics=["/x_c"])
 
@@ -334,28 +360,33 @@ def test_mc_simulate_out_name_with_mcap_suffix(tmp_path):
 def test_qos_from_recorded_profiles():
     rec = parse_offered_qos(read_bag(FIXTURE)["/traction"].offered_qos_profiles)
     assert rec[0]["depth"] == 200
-    assert resolve_qos(rec) == {"reliability": "reliable", "durability": "volatile",
-                                "depth": 200, "deadline_ns": None, "lifespan_ns": None,
-                                "history": "keep_all"}
+    assert resolve_qos(rec) == {
+        "reliability": "reliable",
+        "durability": "volatile",
+        "depth": 200,
+        "deadline_ns": None,
+        "lifespan_ns": None,
+        "history": "keep_all",
+    }
     best = resolve_qos([{"reliability": "best_effort", "depth": 1, "history": "keep_last"}])
-    assert (best["reliability"], best["history"], best["depth"]) == ("best_effort",
-                                                                      "keep_last", 1)
+    assert (best["reliability"], best["history"], best["depth"]) == ("best_effort", "keep_last", 1)
     latched = resolve_qos([{"reliability": 1, "durability": 1, "depth": 1, "history": 1}])
     assert (latched["durability"], latched["history"]) == ("transient_local", "keep_last")
     mixed = resolve_qos([{"reliability": "reliable"}, {"reliability": "best_effort"}])
     assert mixed["reliability"] == "best_effort"
     assert resolve_qos([])["history"] == "keep_all"  # rosbags-style: no profile recorded
-    fin = resolve_qos([{"deadline": {"sec": 1, "nsec": 5}, "lifespan": {"sec": 9223372036,
-                                                                        "nsec": 854775807}}])
+    fin = resolve_qos(
+        [{"deadline": {"sec": 1, "nsec": 5}, "lifespan": {"sec": 9223372036, "nsec": 854775807}}]
+    )
     assert fin["deadline_ns"] == 1_000_000_005 and fin["lifespan_ns"] is None
     over = resolve_qos(rec, {"reliability": "best_effort", "history": "keep_last", "depth": 5})
-    assert (over["reliability"], over["history"], over["depth"]) == ("best_effort",
-                                                                      "keep_last", 5)
+    assert (over["reliability"], over["history"], over["depth"]) == ("best_effort", "keep_last", 5)
     with pytest.raises(ReplayError, match="unknown policy"):
         resolve_qos(rec, {"reliablity": "best_effort"})
 
 
 # -- bad input: one clear line, exit status 2 -------------------------------------------------
+
 
 def _write_unknown_type_mcap(path: Path):
     from mcap.writer import Writer
@@ -370,18 +401,36 @@ def _write_unknown_type_mcap(path: Path):
         w.finish()
 
 
-@pytest.mark.parametrize("case", ["missing", "not_mcap", "empty_dir", "unknown_type",
-                                  "cut_before_channel", "no_messages", "bad_rate",
-                                  "bad_offset", "bad_remap", "bad_topics", "bad_qos_file"])
+@pytest.mark.parametrize(
+    "case",
+    [
+        "missing",
+        "not_mcap",
+        "empty_dir",
+        "unknown_type",
+        "cut_before_channel",
+        "no_messages",
+        "bad_rate",
+        "bad_offset",
+        "bad_remap",
+        "bad_topics",
+        "bad_qos_file",
+    ],
+)
 def test_bad_input_exits_2_with_one_clear_line(case, tmp_path, capsys):
     mcap = next(FIXTURE.glob("*.mcap"))
     args: list[str]
     expect = {
-        "missing": "no such file", "not_mcap": "not an MCAP file", "empty_dir": "not a bag",
+        "missing": "no such file",
+        "not_mcap": "not an MCAP file",
+        "empty_dir": "not a bag",
         "unknown_type": "no_such_pkg/msg/Thing is not installed",
-        "cut_before_channel": "truncated", "no_messages": "no messages",
-        "bad_rate": "must be a positive number", "bad_offset": "is not a number",
-        "bad_remap": "FROM:=TO", "bad_topics": "none of the --topics",
+        "cut_before_channel": "truncated",
+        "no_messages": "no messages",
+        "bad_rate": "must be a positive number",
+        "bad_offset": "is not a number",
+        "bad_remap": "FROM:=TO",
+        "bad_topics": "none of the --topics",
         "bad_qos_file": "unknown policy",
     }[case]
     if case == "missing":
@@ -434,14 +483,19 @@ def test_unknown_type_is_skipped_the_rest_plays(tmp_path):
     with open(path, "wb") as f:
         w = Writer(f)
         w.start(profile="ros2", library="test")
-        bad = w.register_channel("/thing", "cdr", w.register_schema(
-            "no_such_pkg/msg/Thing", "ros2msg", b"float64 data\n"))
-        good = w.register_channel("/x_c", "cdr", w.register_schema(
-            cdr.FLOAT64, "ros2msg", message_definition(cdr.FLOAT64).encode()))
+        bad = w.register_channel(
+            "/thing",
+            "cdr",
+            w.register_schema("no_such_pkg/msg/Thing", "ros2msg", b"float64 data\n"),
+        )
+        good = w.register_channel(
+            "/x_c",
+            "cdr",
+            w.register_schema(cdr.FLOAT64, "ros2msg", message_definition(cdr.FLOAT64).encode()),
+        )
         for i in range(10):
             for cid in (bad, good):
-                w.add_message(cid, log_time=i * 10**7, data=cdr.float64(i),
-                              publish_time=i * 10**7)
+                w.add_message(cid, log_time=i * 10**7, data=cdr.float64(i), publish_time=i * 10**7)
         w.finish()
     plan = build_plan(path)
     assert [t.name for t in plan.tracks] == ["/x_c"] and len(plan) == 10
@@ -454,8 +508,17 @@ def test_help(capsys):
         main(["--help"])
     assert exc.value.code == 0
     out = capsys.readouterr().out
-    for opt in ("--rate", "--loop", "--start-offset", "--topics", "--remap", "--delay",
-                "--wait-for-subscribers", "--clock", "--qos-profile-overrides-path"):
+    for opt in (
+        "--rate",
+        "--loop",
+        "--start-offset",
+        "--topics",
+        "--remap",
+        "--delay",
+        "--wait-for-subscribers",
+        "--clock",
+        "--qos-profile-overrides-path",
+    ):
         assert opt in out
 
 
@@ -467,14 +530,16 @@ def test_path_after_greedy_options_is_found(tmp_path, capsys):
 
 # -- real processes ---------------------------------------------------------------------------
 
+
 def on_wire(data: bytes) -> bytes:
     """What a raw subscriber takes for published CDR ``data``: DDS pads the serialized payload
     with zeros to a multiple of 4 bytes (rosbag2 records it so, too); nothing else changes."""
     return data + b"\0" * (-len(data) % 4)
 
 
-def check_delivery(bag, got, topics, start, rate, t_start=None, p99_ms=20.0, rate_tol=0.02,
-                   out_names=None):
+def check_delivery(
+    bag, got, topics, start, rate, t_start=None, p99_ms=20.0, rate_tol=0.02, out_names=None
+):
     """Every message of ``topics``, byte-identical, in order, on schedule."""
     out_names = out_names or {}
     if t_start is None:
@@ -502,8 +567,7 @@ def check_delivery(bag, got, topics, start, rate, t_start=None, p99_ms=20.0, rat
 
 
 @pytest.mark.parametrize("rate", [1, 5])
-def test_replay_delivers_everything_byte_identical_on_schedule(rate, fixture_bag, procs,
-                                                               tmp_path):
+def test_replay_delivers_everything_byte_identical_on_schedule(rate, fixture_bag, procs, tmp_path):
     b = fixture_bag
     topics = list(b.topics)
     sub, out = start_subscriber(procs, tmp_path, [spec(b, t) for t in topics])
@@ -522,18 +586,45 @@ def test_replay_delivers_everything_byte_identical_on_schedule(rate, fixture_bag
 
 def test_topics_filter_remap_and_start_offset(fixture_bag, procs, tmp_path):
     b = fixture_bag
-    listen = [spec(b, "/traction"), "/fa1/x_c=std_msgs/msg/Float64", spec(b, "/x_c"),
-              spec(b, "/n_m"), spec(b, "/parameter_events")]
+    listen = [
+        spec(b, "/traction"),
+        "/fa1/x_c=std_msgs/msg/Float64",
+        spec(b, "/x_c"),
+        spec(b, "/n_m"),
+        spec(b, "/parameter_events"),
+    ]
     sub, out = start_subscriber(procs, tmp_path, listen)
-    player = run_player(procs, FIXTURE, "--rate", 5, "--topics", "/traction", "/x_c",
-                        "/parameter_events", "--remap", "/x_c:=/fa1/x_c", "--start-offset", 0.5,
-                        "--wait-for-subscribers", 1)
+    player = run_player(
+        procs,
+        FIXTURE,
+        "--rate",
+        5,
+        "--topics",
+        "/traction",
+        "/x_c",
+        "/parameter_events",
+        "--remap",
+        "/x_c:=/fa1/x_c",
+        "--start-offset",
+        0.5,
+        "--wait-for-subscribers",
+        1,
+    )
     got = finish_subscriber(sub, out)
     assert got["/x_c"] == [] and got["/n_m"] == []
-    t_start = min(int(b[t].log_time_ns[0]) for t in ("/traction", "/x_c", "/parameter_events")
-                  ) + 500_000_000
-    check_delivery(b, got, ["/traction", "/x_c", "/parameter_events"], start_ns(player), 5,
-                   t_start=t_start, out_names={"/x_c": "/fa1/x_c"})
+    t_start = (
+        min(int(b[t].log_time_ns[0]) for t in ("/traction", "/x_c", "/parameter_events"))
+        + 500_000_000
+    )
+    check_delivery(
+        b,
+        got,
+        ["/traction", "/x_c", "/parameter_events"],
+        start_ns(player),
+        5,
+        t_start=t_start,
+        out_names={"/x_c": "/fa1/x_c"},
+    )
     assert "/fa1/x_c" in player.text() and "recorded as /x_c" in player.text()
 
 
@@ -541,8 +632,20 @@ def test_loop_repeats_and_ctrl_c_stops_cleanly(fixture_bag, procs, tmp_path):
     b = fixture_bag
     want = [on_wire(d) for d in b["/traction"].raw]
     sub, out = start_subscriber(procs, tmp_path, [spec(b, "/traction")])
-    player = procs(["-m", "mc_ros.ros.replay", str(FIXTURE), "--rate", "10", "--loop",
-                    "--topics", "/traction", "--wait-for-subscribers", "1"])
+    player = procs(
+        [
+            "-m",
+            "mc_ros.ros.replay",
+            str(FIXTURE),
+            "--rate",
+            "10",
+            "--loop",
+            "--topics",
+            "/traction",
+            "--wait-for-subscribers",
+            "1",
+        ]
+    )
     player.wait_for(r"loop 3 start_ns=", 60)
     t_int = time.monotonic()
     player.proc.send_signal(signal.SIGINT)
@@ -562,12 +665,26 @@ def test_loop_repeats_and_ctrl_c_stops_cleanly(fixture_bag, procs, tmp_path):
 
 def test_clock_follows_recorded_time_after_delay(fixture_bag, procs, tmp_path):
     b = fixture_bag
-    sub, out = start_subscriber(procs, tmp_path, ["/clock=rosgraph_msgs/msg/Clock:best_effort",
-                                                  spec(b, "/traction")])
+    sub, out = start_subscriber(
+        procs, tmp_path, ["/clock=rosgraph_msgs/msg/Clock:best_effort", spec(b, "/traction")]
+    )
     rate = 2.0
-    player = run_player(procs, FIXTURE, "--rate", rate, "--clock", 100, "--delay", 1.0,
-                        "--topics", "/traction", "--wait-for-subscribers", 1,
-                        "--progress-period", 0.5)
+    player = run_player(
+        procs,
+        FIXTURE,
+        "--rate",
+        rate,
+        "--clock",
+        100,
+        "--delay",
+        1.0,
+        "--topics",
+        "/traction",
+        "--wait-for-subscribers",
+        1,
+        "--progress-period",
+        0.5,
+    )
     got = finish_subscriber(sub, out)
     start = start_ns(player)
     check_delivery(b, got, ["/traction"], start, rate)
@@ -604,15 +721,22 @@ def test_bag_written_by_rosbags_replays_the_same_way(procs, tmp_path):
         a = w.add_connection("/a", "std_msgs/msg/Float64", typestore=ts)
         s = w.add_connection("/s", "std_msgs/msg/String", typestore=ts)
         for i in range(400):  # 200 Hz for 2 s, and a string at 10 Hz
-            w.write(a, t0 + i * 5_000_000, ts.serialize_cdr(F64(data=np.sin(i / 10.0)),
-                                                            "std_msgs/msg/Float64"))
+            w.write(
+                a,
+                t0 + i * 5_000_000,
+                ts.serialize_cdr(F64(data=np.sin(i / 10.0)), "std_msgs/msg/Float64"),
+            )
             if i % 20 == 0:
-                w.write(s, t0 + i * 5_000_000 + 1,
-                        ts.serialize_cdr(Str(data=f"msg {i} " + "x" * i), "std_msgs/msg/String"))
+                w.write(
+                    s,
+                    t0 + i * 5_000_000 + 1,
+                    ts.serialize_cdr(Str(data=f"msg {i} " + "x" * i), "std_msgs/msg/String"),
+                )
     b = read_bag(path, keep_raw=True)
     assert b.library.lower().find("mc_ros") < 0
-    sub, out = start_subscriber(procs, tmp_path, ["/a=std_msgs/msg/Float64",
-                                                  "/s=std_msgs/msg/String"])
+    sub, out = start_subscriber(
+        procs, tmp_path, ["/a=std_msgs/msg/Float64", "/s=std_msgs/msg/String"]
+    )
     player = run_player(procs, path, "--rate", 2, "--wait-for-subscribers", 1)
     got = finish_subscriber(sub, out)
     check_delivery(b, got, ["/a", "/s"], start_ns(player), 2.0)
@@ -625,11 +749,15 @@ def test_lagging_reliable_subscriber_blocks_never_drops(procs, tmp_path):
     path = tmp_path / "long"
     with BagWriter(path) as w:
         w.add_topic("/n_m", cdr.FLOAT64)
-        w.write_many("/n_m", cdr.float64_batch(np.arange(n, dtype=float)),
-                     [10**9 + 5_000_000 * k for k in range(n)])
+        w.write_many(
+            "/n_m",
+            cdr.float64_batch(np.arange(n, dtype=float)),
+            [10**9 + 5_000_000 * k for k in range(n)],
+        )
     want = [on_wire(d) for d in cdr.float64_batch(np.arange(n, dtype=float))]
-    sub, out = start_subscriber(procs, tmp_path, ["/n_m=std_msgs/msg/Float64:keep_all"],
-                                "--slow", "0.00005")
+    sub, out = start_subscriber(
+        procs, tmp_path, ["/n_m=std_msgs/msg/Float64:keep_all"], "--slow", "0.00005"
+    )
     player = run_player(procs, path, "--rate", 1000, "--wait-for-subscribers", 1, timeout=120)
     got = finish_subscriber(sub, out)
     datas = [d for _, d in got["/n_m"]]
@@ -644,7 +772,7 @@ def test_truncated_bag_plays_what_can_be_recovered(fixture_bag, procs, tmp_path)
     mcap = next(FIXTURE.glob("*.mcap"))
     data = mcap.read_bytes()
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(data[:int(len(data) * 0.6)])
+    cut.write_bytes(data[: int(len(data) * 0.6)])
     rec = read_bag(cut, keep_raw=True)
     assert rec.truncated and 0 < rec.message_count < fixture_bag.message_count
     sub, out = start_subscriber(procs, tmp_path, [spec(fixture_bag, "/traction")])

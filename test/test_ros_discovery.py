@@ -14,10 +14,9 @@ import uuid
 import xml.etree.ElementTree as ET
 
 import pytest
-
 from conftest import FASTDDS_PROFILE, TEST_DIR
 
-PROBE = str(TEST_DIR / 'ros_probe.py')
+PROBE = str(TEST_DIR / "ros_probe.py")
 
 
 def read_line(proc, deadline, expect):
@@ -28,12 +27,12 @@ def read_line(proc, deadline, expect):
         while True:
             left = deadline - time.monotonic()
             if left <= 0:
-                pytest.fail(f'timed out waiting for {expect!r} from {proc.args[-3:]}')
+                pytest.fail(f"timed out waiting for {expect!r} from {proc.args[-3:]}")
             if not sel.select(timeout=left):
                 continue
             line = proc.stdout.readline()
             if not line:
-                pytest.fail(f'{proc.args[-3:]} exited ({proc.wait()}) before {expect!r}')
+                pytest.fail(f"{proc.args[-3:]} exited ({proc.wait()}) before {expect!r}")
             if line.startswith(expect):
                 return line.split()
     finally:
@@ -41,31 +40,32 @@ def read_line(proc, deadline, expect):
 
 
 def test_session_isolation_env():
-    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
-    assert 0 <= int(os.environ['ROS_DOMAIN_ID']) <= 101
-    for var in ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTRTPS_DEFAULT_PROFILES_FILE'):
+    assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert 0 <= int(os.environ["ROS_DOMAIN_ID"]) <= 101
+    for var in ("FASTDDS_DEFAULT_PROFILES_FILE", "FASTRTPS_DEFAULT_PROFILES_FILE"):
         assert os.environ[var] == str(FASTDDS_PROFILE)
     root = ET.parse(FASTDDS_PROFILE).getroot()
-    ns = '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}'
+    ns = "{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}"
     assert root.find(f'.//{ns}participant[@is_default_profile="true"]') is not None
 
 
 def test_ros_env_fixture(ros_env):
     import sys
-    assert sys.prefix in ros_env['AMENT_PREFIX_PATH'].split(os.pathsep)
-    assert ros_env['ROS_DOMAIN_ID'] == os.environ['ROS_DOMAIN_ID']
+
+    assert sys.prefix in ros_env["AMENT_PREFIX_PATH"].split(os.pathsep)
+    assert ros_env["ROS_DOMAIN_ID"] == os.environ["ROS_DOMAIN_ID"]
 
 
 def test_subscriber_in_other_process_receives(ros_procs):
-    topic = 'mc_ros_probe_' + uuid.uuid4().hex[:8]
+    topic = "mc_ros_probe_" + uuid.uuid4().hex[:8]
     pipes = dict(stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    sub = ros_procs([PROBE, 'sub', topic, '5'], **pipes)
-    read_line(sub, time.monotonic() + 30, 'READY')
-    pub = ros_procs([PROBE, 'pub', topic], **pipes)
-    read_line(pub, time.monotonic() + 30, 'READY')
+    sub = ros_procs([PROBE, "sub", topic, "5"], **pipes)
+    read_line(sub, time.monotonic() + 30, "READY")
+    pub = ros_procs([PROBE, "pub", topic], **pipes)
+    read_line(pub, time.monotonic() + 30, "READY")
 
     # Discovery plus 5 messages at 50 Hz: ~0.3 s here; generous deadline for slow CI.
-    _, count, seconds = read_line(sub, time.monotonic() + 20, 'RECEIVED')
+    _, count, seconds = read_line(sub, time.monotonic() + 20, "RECEIVED")
     assert int(count) >= 5
 
     # The short lease from the Fast DDS profile is in force: a publisher that
@@ -73,11 +73,11 @@ def test_subscriber_in_other_process_receives(ros_procs):
     # out of the graph in ~2 s; Fast DDS's default lease would take 20 s.
     pub.send_signal(signal.SIGSTOP)
     try:
-        _, gone_after = read_line(sub, time.monotonic() + 12, 'GONE')
+        _, gone_after = read_line(sub, time.monotonic() + 12, "GONE")
     finally:
         pub.send_signal(signal.SIGCONT)
     assert float(gone_after) < 12
 
     assert sub.wait(timeout=10) == 0
     stderr = sub.stderr.read()
-    assert 'XMLPARSER' not in stderr and 'XMLPROFILE' not in stderr, stderr
+    assert "XMLPARSER" not in stderr and "XMLPROFILE" not in stderr, stderr

@@ -9,8 +9,13 @@ import numpy as np
 import pytest
 
 from mc_ros.core.params import ParameterError, Params
-from mc_ros.sim import (SAMPLE_FIELDS, MeanFieldSimulator, Samples, StochasticSimulator,
-                              make_simulator)
+from mc_ros.sim import (
+    SAMPLE_FIELDS,
+    MeanFieldSimulator,
+    Samples,
+    StochasticSimulator,
+    make_simulator,
+)
 
 T1 = Params()
 P10 = T1.replace(N_c=10.0, v_u=T1.v0)
@@ -238,11 +243,27 @@ def test_extreme_parameters_stay_finite():
     """Rates, forces, stiffnesses and friction each drawn over 6 decades around Table 1 (and
     k_off = 0 sometimes): neither model ever returns NaN/inf nor raises (no overflow)."""
     rng = np.random.default_rng(12345)
-    names = ["v_u", "v_b", "omega_a", "omega_d0", "k_on", "k_off", "f_s", "f_d", "F_b",
-             "kappa_m", "kappa_c", "Gamma"]
+    names = [
+        "v_u",
+        "v_b",
+        "omega_a",
+        "omega_d0",
+        "k_on",
+        "k_off",
+        "f_s",
+        "f_d",
+        "F_b",
+        "kappa_m",
+        "kappa_c",
+        "Gamma",
+    ]
     for trial in range(12):
-        ch = {n: min(float(getattr(T1, n) * 10 ** rng.uniform(-3, 3)), 1.0) if n in ("v_u", "v_b")
-              else float(getattr(T1, n) * 10 ** rng.uniform(-3, 3)) for n in names}
+        ch = {
+            n: min(float(getattr(T1, n) * 10 ** rng.uniform(-3, 3)), 1.0)
+            if n in ("v_u", "v_b")
+            else float(getattr(T1, n) * 10 ** rng.uniform(-3, 3))
+            for n in names
+        }
         ch["N_m"], ch["N_c"] = float(rng.integers(1, 100)), float(rng.integers(1, 20))
         if trial % 3 == 0:
             ch["k_off"] = 0.0

@@ -24,10 +24,10 @@ import math
 import numpy as np
 
 from mc_ros.core import model
-from mc_ros.sim.kernel import motor_renewal_clamped
 from mc_ros.core.params import Params
 from mc_ros.core.stats import batch_mean_se, spectral_peak
 from mc_ros.sim import MeanFieldSimulator, StochasticSimulator
+from mc_ros.sim.kernel import motor_renewal_clamped
 
 T1 = Params()
 

@@ -4,8 +4,8 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import run_module as run
+
 from mc_ros.core import model
 from mc_ros.core.params import Params
 
@@ -59,15 +59,22 @@ def test_params_file_preset_and_readable_table():
     out = stability_json("--params-file", "fig7_koff0")
     assert out["parameters"]["k_off"] == 0.0
     assert out["coefficients_cubic"]["C'"] == pytest.approx(
-        out["coefficients_cubic_closed_form"]["C'"], rel=1e-10)
+        out["coefficients_cubic_closed_form"]["C'"], rel=1e-10
+    )
     text = run("mc_ros.offline.mc_stability", "N_c=10").stdout
     assert "phase" in text and "eigenvalue [1/s]" in text
 
 
-@pytest.mark.parametrize("args,fragment", [
-    (["v_u=-1e-6"], "v_u"), (["N_c=four"], "N_c"), (["nonsense=1"], "unknown parameter"),
-    (["v_u"], "name=value"), (["--params-file", "no_such_preset"], "no_such_preset"),
-])
+@pytest.mark.parametrize(
+    "args,fragment",
+    [
+        (["v_u=-1e-6"], "v_u"),
+        (["N_c=four"], "N_c"),
+        (["nonsense=1"], "unknown parameter"),
+        (["v_u"], "name=value"),
+        (["--params-file", "no_such_preset"], "no_such_preset"),
+    ],
+)
 def test_bad_input_is_one_clear_line_and_exit_status_2(args, fragment):
     proc = run("mc_ros.offline.mc_stability", *args, check=False)
     assert proc.returncode == 2
@@ -76,8 +83,17 @@ def test_bad_input_is_one_clear_line_and_exit_status_2(args, fragment):
 
 
 def test_phase_diagram_writes_data_and_figures(tmp_path):
-    run("mc_ros.offline.mc_phase_diagram", "--figure", "fig3a", "--figure", "fig7a", "-n", "60",
-        "--out", str(tmp_path))
+    run(
+        "mc_ros.offline.mc_phase_diagram",
+        "--figure",
+        "fig3a",
+        "--figure",
+        "fig7a",
+        "-n",
+        "60",
+        "--out",
+        str(tmp_path),
+    )
     for name in ("fig3a", "fig7a"):
         assert (tmp_path / f"{name}.png").stat().st_size > 10_000
     d = np.load(tmp_path / "fig3a.npz")
@@ -89,12 +105,38 @@ def test_phase_diagram_writes_data_and_figures(tmp_path):
 
 
 def test_phase_diagram_custom_plane_and_bad_axis(tmp_path):
-    run("mc_ros.offline.mc_phase_diagram", "--x", "N_c", "1", "12", "--y", "Omega", "0.05", "0.3",
-        "-n", "20", "--no-plot", "--out", str(tmp_path))
+    run(
+        "mc_ros.offline.mc_phase_diagram",
+        "--x",
+        "N_c",
+        "1",
+        "12",
+        "--y",
+        "Omega",
+        "0.05",
+        "0.3",
+        "-n",
+        "20",
+        "--no-plot",
+        "--out",
+        str(tmp_path),
+    )
     d = np.load(tmp_path / "N_c_Omega.npz")
     assert d["phase"].shape == (20, 20)
-    proc = run("mc_ros.offline.mc_phase_diagram", "--x", "N_q", "1", "2", "--y", "v_u", "0", "1e-6",
-               "--out", str(tmp_path), check=False)
+    proc = run(
+        "mc_ros.offline.mc_phase_diagram",
+        "--x",
+        "N_q",
+        "1",
+        "2",
+        "--y",
+        "v_u",
+        "0",
+        "1e-6",
+        "--out",
+        str(tmp_path),
+        check=False,
+    )
     assert proc.returncode == 2 and "N_q" in proc.stderr
 
 

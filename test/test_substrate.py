@@ -29,6 +29,7 @@ def k_eff(p: Params) -> float:
 
 # -- the parameter ---------------------------------------------------------------------------
 
+
 def test_switch_is_a_bool_default_false_in_overrides_yaml_and_events(tmp_path):
     assert Params().compliant_substrate is False
     assert PARAM_SPECS["compliant_substrate"].boolean
@@ -60,35 +61,37 @@ def test_bad_substrate_stiffness_is_refused_with_a_reason(value):
 
 # -- exact statistics --------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("k_s", [3e-5, 3e-4])
 def test_exact_ou_statistics_with_the_substrate_in_series(k_s):
     """No motor ever binds (omega_a = 1e-12 /s), clutches permanently bound at zero extension
     (k_off = 0): the filament is an OU process of stiffness K_eff = n_c kappa_c k_s /
     (k_s + n_c kappa_c), so var X = kBT / K_eff, var traction = K_eff kBT, var x_s =
     K_eff kBT / k_s^2 and the lag correlation is exp(-K_eff tau / Gamma), for any max_step."""
-    p = T1.replace(N_m=1.0, N_c=10.0, k_off=0.0, omega_a=1e-12, v_u=0.0, k_s=k_s,
-                   compliant_substrate=True)
+    p = T1.replace(
+        N_m=1.0, N_c=10.0, k_off=0.0, omega_a=1e-12, v_u=0.0, k_s=k_s, compliant_substrate=True
+    )
     K = k_eff(p)
     dt = 0.005
     for max_step in (2e-4, 5e-3):
-        sim = StochasticSimulator(p, seed=11, sample_period=dt, max_step=max_step,
-                                  initial="bound")
+        sim = StochasticSimulator(p, seed=11, sample_period=dt, max_step=max_step, initial="bound")
         s = sim.advance(200.0)
         assert np.all(s.n_m == 0) and np.all(s.n_c == p.N_c)
         X = s.filament_position
         rho_theory = math.exp(-K * dt / p.Gamma)
-        n_eff = X.size * (1 - rho_theory ** 2) / (1 + rho_theory ** 2)
+        n_eff = X.size * (1 - rho_theory**2) / (1 + rho_theory**2)
         tol = 4.5 * math.sqrt(2 / n_eff)
         assert abs(X.var() / (p.kBT / K) - 1) < tol
         assert abs(s.traction.var() / (K * p.kBT) - 1) < tol
-        assert abs(s.substrate_displacement.var() / (K * p.kBT / p.k_s ** 2) - 1) < tol
+        assert abs(s.substrate_displacement.var() / (K * p.kBT / p.k_s**2) - 1) < tol
         rho = np.corrcoef(X[:-1], X[1:])[0, 1]
-        assert abs(rho - rho_theory) < 4.5 * math.sqrt((1 - rho_theory ** 2) / X.size * 3)
+        assert abs(rho - rho_theory) < 4.5 * math.sqrt((1 - rho_theory**2) / X.size * 3)
         # the traction is K_eff times the filament displacement (anchors at X = 0), the
         # substrate moves by traction / k_s, each clutch by the rest
         np.testing.assert_allclose(s.traction, K * X, rtol=1e-9, atol=1e-22)
-        np.testing.assert_allclose(s.x_c, X * p.k_s / (p.k_s + p.N_c * p.kappa_c),
-                                   rtol=1e-9, atol=1e-22)
+        np.testing.assert_allclose(
+            s.x_c, X * p.k_s / (p.k_s + p.N_c * p.kappa_c), rtol=1e-9, atol=1e-22
+        )
 
 
 def test_clutch_extension_and_substrate_relax_at_unbinding():
@@ -96,8 +99,16 @@ def test_clutch_extension_and_substrate_relax_at_unbinding():
     every unbinding relaxes the substrate at once, so with n_c clutches left each carries
     x_c = X0 k_s / (k_s + n_c kappa_c) (force balance k_s x_s = n_c kappa_c x_c,
     x_s + x_c = X0), whichever clutches broke."""
-    p = T1.replace(N_m=1.0, N_c=6.0, omega_a=1e-12, k_on=1e-12, k_off=1.0, v_u=0.0,
-                   k_s=1e-4, compliant_substrate=True)
+    p = T1.replace(
+        N_m=1.0,
+        N_c=6.0,
+        omega_a=1e-12,
+        k_on=1e-12,
+        k_off=1.0,
+        v_u=0.0,
+        k_s=1e-4,
+        compliant_substrate=True,
+    )
     sim = StochasticSimulator(p, seed=3, clamped=True, initial="bound")
     X0 = -20e-9  # the filament moved retrograde by 20 nm before being clamped
     sim._fst[FST_X] = X0
@@ -113,6 +124,7 @@ def test_clutch_extension_and_substrate_relax_at_unbinding():
 
 
 # -- limits and balance ----------------------------------------------------------------------
+
 
 def _means(p: Params, seed: int, T: float = 150.0):
     sim = StochasticSimulator(p, seed=seed)
@@ -151,6 +163,7 @@ def test_force_balance_at_stationarity(k_s):
 
 # -- live changes ------------------------------------------------------------------------------
 
+
 def test_false_is_bit_for_bit_the_rigid_kernel_and_switching_on_is_continuous():
     """Switching compliant_substrate on changes no state (the rigid substrate's read-out
     traction / k_s becomes the substrate's displacement): the next samples continue from the
@@ -161,10 +174,10 @@ def test_false_is_bit_for_bit_the_rigid_kernel_and_switching_on_is_continuous():
     sa, sb = a.advance(10.0), b.advance(10.0)
     for f in ("n_m", "n_c", "y", "x_c", "traction", "filament_position"):
         np.testing.assert_array_equal(getattr(sa, f), getattr(sb, f))
-    before = (b._fst[FST_Z] - b._ac[:int(b._ist[1])]).copy()
+    before = (b._fst[FST_Z] - b._ac[: int(b._ist[1])]).copy()
     events = b.set_params(p.replace(compliant_substrate=True))
     assert any("compliant_substrate false -> true" in e for e in events)
-    after = b._fst[FST_Z] - b._ac[:int(b._ist[1])]
+    after = b._fst[FST_Z] - b._ac[: int(b._ist[1])]
     np.testing.assert_array_equal(before, after)
     s1 = b.advance_samples(400)
     assert np.all(np.isfinite(s1.traction))
@@ -217,6 +230,7 @@ def test_state_round_trip_and_old_states_without_the_substrate_slot():
 
 # -- mean field --------------------------------------------------------------------------------
 
+
 def test_meanfield_equations_jacobian_and_rigid_limit():
     """The extended ODE has the rigid fixed point (V = 0, dn_c = 0 there); its analytic
     Jacobian matches finite differences; k_s -> inf gives the rigid Jacobian; false is the
@@ -243,13 +257,14 @@ def test_meanfield_equations_jacobian_and_rigid_limit():
         np.testing.assert_allclose(J, Jn, rtol=1e-6, atol=1e-8 * np.abs(J).max())
         assert analyse(p).coefficients_closed_form["A"] is None
     stiff = rigid.replace(k_s=1e3, compliant_substrate=True)
-    np.testing.assert_allclose(jacobian(stiff.dimensionless()), jacobian(d0), rtol=1e-5,
-                               atol=1e-9)
+    np.testing.assert_allclose(jacobian(stiff.dimensionless()), jacobian(d0), rtol=1e-5, atol=1e-9)
     s = np.array([x0[0] * 0.9, x0[1] * 1.1, x0[2], x0[3] * 0.95])
     np.testing.assert_array_equal(rhs(s, d0), rhs(s, rigid.replace(k_s=5e-4).dimensionless()))
     # the soft substrate destabilises the Table 1 point (SS -> US -> U)
-    assert [str(analyse(rigid.replace(k_s=k, compliant_substrate=True)).phase)
-            for k in (1e-3, 1e-4, 1e-5)] == ["SS", "US", "U"]
+    assert [
+        str(analyse(rigid.replace(k_s=k, compliant_substrate=True)).phase)
+        for k in (1e-3, 1e-4, 1e-5)
+    ] == ["SS", "US", "U"]
 
 
 def test_meanfield_simulator_with_the_substrate():
@@ -264,8 +279,10 @@ def test_meanfield_simulator_with_the_substrate():
     assert np.all(np.isfinite(s.traction))
     np.testing.assert_allclose(s.substrate_displacement, s.traction / p.k_s)
     x_s = s.substrate_displacement
-    np.testing.assert_allclose(np.diff(s.filament_position), np.diff(s.x_c + x_s), rtol=1e-9,
-                               atol=1e-21)
+    np.testing.assert_allclose(
+        np.diff(s.filament_position), np.diff(s.x_c + x_s), rtol=1e-9, atol=1e-21
+    )
+
     def position():
         return sim._filament(sim.state_si, sim.params) - sim._x_ref
 

@@ -18,7 +18,7 @@ Other types (``/diagnostics``) are serialized by rclpy in the node; ``ParameterE
 from __future__ import annotations
 
 import struct
-from typing import Iterable, Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 

@@ -133,12 +133,12 @@ class LazyDatas:
         for loc in self._locs.tolist():
             yield get(loc)
 
-    def take(self, idx) -> "LazyDatas":
+    def take(self, idx) -> LazyDatas:
         """The messages at positions ``idx``, in that order."""
         return LazyDatas(self._store, self._locs[np.asarray(idx, dtype=np.int64)])
 
     @staticmethod
-    def concat(parts: "list[LazyDatas]") -> "LazyDatas":
+    def concat(parts: list[LazyDatas]) -> LazyDatas:
         stores = {id(p._store) for p in parts}
         if len(stores) > 1:
             raise ValueError("LazyDatas of different bags")

@@ -21,9 +21,9 @@ and a NUL; a sequence a uint32 length and the elements. No rclpy.
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Sequence
 
 import numpy as np
 

@@ -27,18 +27,19 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any
 
 import numpy as np
 import yaml
 
 from mc_ros.bag import cdr
-from mc_ros.bag.parameter_events import PARAMETER_EVENT_TYPE, parameter_value
 from mc_ros.bag.chunks import LazyDatas
-from mc_ros.bag.payloads import check_payloads, definition_for
+from mc_ros.bag.parameter_events import PARAMETER_EVENT_TYPE, parameter_value
 from mc_ros.bag.paths import bag_directory_for, resolve_bag_path
+from mc_ros.bag.payloads import check_payloads, definition_for
 from mc_ros.bag.scan import ScannedTopic, Scans, scan_files
 from mc_ros.bag.writer import MC_ROS_METADATA, RESET_METADATA, BagError
 

@@ -15,8 +15,9 @@ does is :class:`mc_ros.bag.recorder.SessionRecorder`.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from fractions import Fraction
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 

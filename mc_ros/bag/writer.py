@@ -25,12 +25,12 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 from mc_ros.bag.mcap_io import McapStreamWriter
-from mc_ros.util.errors import McRosError
 from mc_ros.bag.msgdefs import (
     MessageDefinitionNotFound,
     dump_yaml,
@@ -39,6 +39,7 @@ from mc_ros.bag.msgdefs import (
     qos_profiles_yaml,
     type_description_hash,
 )
+from mc_ros.util.errors import McRosError
 
 __all__ = [
     "BagWriter",
@@ -469,7 +470,7 @@ class BagWriter:
     def closed(self) -> bool:
         return self._closed
 
-    def __enter__(self) -> "BagWriter":
+    def __enter__(self) -> BagWriter:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -20,9 +20,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 from mc_ros.util.errors import McRosError
 
@@ -83,7 +84,8 @@ class ParamSpec:
             )
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ParameterError(
-                f"{self.name}: expected a number in {self.unit}, got {type(value).__name__} {value!r}"
+                f"{self.name}: expected a number in {self.unit}, "
+                f"got {type(value).__name__} {value!r}"
             )
         x = float(value)
         ok = math.isfinite(x) and (x >= self.minimum if self.min_inclusive else x > self.minimum)
@@ -212,9 +214,9 @@ class Params:
     def from_mapping(
         cls,
         values: Mapping[str, Any],
-        base: "Params | None" = None,
+        base: Params | None = None,
         ignore: Iterable[str] = NON_MODEL_KEYS,
-    ) -> "Params":
+    ) -> Params:
         """Build from a name -> value mapping on top of ``base`` (defaults if None).
 
         Keys in ``ignore`` are skipped; any other unknown key raises :class:`ParameterError`.
@@ -228,7 +230,7 @@ class Params:
         chosen = {k: v for k, v in values.items() if k in PARAM_SPECS}
         return dataclasses.replace(base or cls(), **chosen)
 
-    def replace(self, **changes: Any) -> "Params":
+    def replace(self, **changes: Any) -> Params:
         """A copy with some parameters changed (validated; unknown names refused)."""
         return self.from_mapping(changes, base=self, ignore=())
 
@@ -292,7 +294,7 @@ class Params:
         )
 
     @classmethod
-    def table1_literal(cls) -> "Params":
+    def table1_literal(cls) -> Params:
         """Table 1 with Gamma = 893 kBT s/um^2 taken literally (l0 = 1.7887 nm)."""
         p = cls()
         return p.replace(Gamma=893.0 * p.kBT / _UM2)

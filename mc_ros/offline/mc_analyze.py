@@ -23,9 +23,9 @@ import shlex
 import signal
 import sys
 
-from mc_ros.util.cli_types import add_parameter_options
 from mc_ros.core.params import ParameterError, load_params, parse_overrides
 from mc_ros.offline.formatting import fmt_number as _fmt
+from mc_ros.util.cli_types import add_parameter_options
 
 EXIT_INPUT = 2
 
@@ -36,54 +36,107 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="mc_analyze",
         description="Segment a recorded mc_ros session at its parameter changes and compare, "
-                    "for each segment, the observed behaviour with the mean-field prediction.",
+        "for each segment, the observed behaviour with the mean-field prediction.",
         epilog="example: mc_analyze sim_node_2025_01_31-12_00_00 --report out/ "
-               "--topic traction=/fa1/traction")
+        "--topic traction=/fa1/traction",
+    )
     ap.add_argument("path", help="bag directory or .mcap file")
     ap.add_argument("--json", action="store_true", help="print one JSON document to stdout")
     ap.add_argument("--report", metavar="DIR", help="write PNG figures and report.md into DIR")
-    ap.add_argument("--topic", action="append", default=[], metavar="ROLE=NAME",
-                    help="topic of a signal (n_m, n_c, x_c, y, traction, "
-                         "substrate_displacement), e.g. traction=/fa1/traction; repeatable")
+    ap.add_argument(
+        "--topic",
+        action="append",
+        default=[],
+        metavar="ROLE=NAME",
+        help="topic of a signal (n_m, n_c, x_c, y, traction, "
+        "substrate_displacement), e.g. traction=/fa1/traction; repeatable",
+    )
     add_parameter_options(ap, "start parameters (replacing the recorded ones)")
-    ap.add_argument("--node", metavar="NAME",
-                    help="take parameter changes from this node (default: the recorded "
-                         "sim_node)")
-    ap.add_argument("--transient", default="auto", metavar="SECONDS|auto",
-                    help="settling time discarded at the start of each segment (default "
-                         "auto: 3 / slowest linear rate, within [0.5 s, max fraction])")
-    ap.add_argument("--transient-max-fraction", type=float, default=0.3, metavar="F",
-                    help="auto transient at most this fraction of the segment (default 0.3)")
-    ap.add_argument("--no-limit-cycle", action="store_true",
-                    help="skip the mean-field ODE (linear prediction only; faster)")
-    ap.add_argument("--no-predict", action="store_true",
-                    help="observed statistics only, no prediction")
-    ap.add_argument("--no-ensemble", action="store_true",
-                    help="skip the ensemble of stochastic-kernel runs (predicted_stochastic)")
-    ap.add_argument("--ensemble-budget", type=float, default=10.0, metavar="SECONDS",
-                    help="wall-clock budget of the stochastic ensembles of all segments "
-                         "together (default 10 s); what finishes is reported")
-    ap.add_argument("--ensemble-runs", type=int, default=8, metavar="N",
-                    help="kernel runs per segment (default 8, at least 4)")
+    ap.add_argument(
+        "--node",
+        metavar="NAME",
+        help="take parameter changes from this node (default: the recorded sim_node)",
+    )
+    ap.add_argument(
+        "--transient",
+        default="auto",
+        metavar="SECONDS|auto",
+        help="settling time discarded at the start of each segment (default "
+        "auto: 3 / slowest linear rate, within [0.5 s, max fraction])",
+    )
+    ap.add_argument(
+        "--transient-max-fraction",
+        type=float,
+        default=0.3,
+        metavar="F",
+        help="auto transient at most this fraction of the segment (default 0.3)",
+    )
+    ap.add_argument(
+        "--no-limit-cycle",
+        action="store_true",
+        help="skip the mean-field ODE (linear prediction only; faster)",
+    )
+    ap.add_argument(
+        "--no-predict", action="store_true", help="observed statistics only, no prediction"
+    )
+    ap.add_argument(
+        "--no-ensemble",
+        action="store_true",
+        help="skip the ensemble of stochastic-kernel runs (predicted_stochastic)",
+    )
+    ap.add_argument(
+        "--ensemble-budget",
+        type=float,
+        default=10.0,
+        metavar="SECONDS",
+        help="wall-clock budget of the stochastic ensembles of all segments "
+        "together (default 10 s); what finishes is reported",
+    )
+    ap.add_argument(
+        "--ensemble-runs",
+        type=int,
+        default=8,
+        metavar="N",
+        help="kernel runs per segment (default 8, at least 4)",
+    )
     return ap
 
 
 def format_table(doc: dict) -> str:
     """The terminal table of an analysis document (``Analysis.to_json()``)."""
-    head = ["seg", "t [s]", "changed", "observed", "f [Hz]", "slips [Hz]", "A x_c [nm]",
-            "decay [s]", "phase", "f_lc [Hz]", "A_lc [nm]", "agrees", "pop. phase",
-            "pop. agrees", "ensemble", "ens. agrees"]
+    head = [
+        "seg",
+        "t [s]",
+        "changed",
+        "observed",
+        "f [Hz]",
+        "slips [Hz]",
+        "A x_c [nm]",
+        "decay [s]",
+        "phase",
+        "f_lc [Hz]",
+        "A_lc [nm]",
+        "agrees",
+        "pop. phase",
+        "pop. agrees",
+        "ensemble",
+        "ens. agrees",
+    ]
     rows = [_row(s) for s in doc["segments"]]
-    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
-              for i, h in enumerate(head)]
-    out = ["  ".join(h.ljust(w) for h, w in zip(head, widths)),
-           "  ".join("-" * w for w in widths)]
+    widths = [
+        max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(head)
+    ]
+    out = ["  ".join(h.ljust(w) for h, w in zip(head, widths)), "  ".join("-" * w for w in widths)]
     out += ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
     rec = doc["recording"]
-    info = (f"{rec['path']}: {rec.get('model') or 'unknown model'}, {rec['duration_s']:.2f} s, "
-            f"start parameters from {doc['parameter_source']}")
-    legend = ("phase/agrees: the paper's mean-field theory; pop.: the population theory; "
-              "ensemble: the stochastic kernel's runs at the same parameters (majority class)")
+    info = (
+        f"{rec['path']}: {rec.get('model') or 'unknown model'}, {rec['duration_s']:.2f} s, "
+        f"start parameters from {doc['parameter_source']}"
+    )
+    legend = (
+        "phase/agrees: the paper's mean-field theory; pop.: the population theory; "
+        "ensemble: the stochastic kernel's runs at the same parameters (majority class)"
+    )
     notes = _notes(doc)
     return "\n".join([info, ""] + out + ["", legend] + ([""] + notes if notes else []))
 
@@ -100,15 +153,30 @@ def _row(s: dict) -> list[str]:
     lc = pred.get("limit_cycle") or {}
     pop = s.get("predicted_population") or {}
     ens = s.get("predicted_stochastic") or {}
-    changed = ",".join((["reset"] if s.get("reset") else [])
-                       + [f"{k}={v:g}" for k, v in s["changed"].items()]) or "start"
-    return [str(s["index"]), f"{s['start']:.2f}-{s['end']:.2f}", changed,
-            s["observed"]["class"] or "-", _fmt(x.get("frequency_hz")),
-            _fmt(slips.get("frequency_hz"), 1, 3), _fmt(x.get("amplitude"), 1e9),
-            _fmt(x.get("decay_time_s"), 1, 3), pred.get("phase", "-"),
-            _fmt(lc.get("frequency_hz")), _fmt(lc.get("amplitude_x_c"), 1e9),
-            _yes_no(s["agrees"]), pop.get("phase") or "-", _yes_no(s.get("agrees_population")),
-            ens.get("majority_class") or "-", _yes_no(s.get("agrees_stochastic"))]
+    changed = (
+        ",".join(
+            (["reset"] if s.get("reset") else []) + [f"{k}={v:g}" for k, v in s["changed"].items()]
+        )
+        or "start"
+    )
+    return [
+        str(s["index"]),
+        f"{s['start']:.2f}-{s['end']:.2f}",
+        changed,
+        s["observed"]["class"] or "-",
+        _fmt(x.get("frequency_hz")),
+        _fmt(slips.get("frequency_hz"), 1, 3),
+        _fmt(x.get("amplitude"), 1e9),
+        _fmt(x.get("decay_time_s"), 1, 3),
+        pred.get("phase", "-"),
+        _fmt(lc.get("frequency_hz")),
+        _fmt(lc.get("amplitude_x_c"), 1e9),
+        _yes_no(s["agrees"]),
+        pop.get("phase") or "-",
+        _yes_no(s.get("agrees_population")),
+        ens.get("majority_class") or "-",
+        _yes_no(s.get("agrees_stochastic")),
+    ]
 
 
 def _notes(doc: dict) -> list[str]:
@@ -120,23 +188,32 @@ def _notes(doc: dict) -> list[str]:
     for s in doc["segments"]:
         if s["predicted"] is None:
             continue  # --no-predict: no theory at all
-        for key, name, off in (("agreement", "mean field", False),
-                               ("agreement_population", "population", pop_missing),
-                               ("agreement_stochastic", "ensemble", not ens.get("enabled"))):
+        for key, name, off in (
+            ("agreement", "mean field", False),
+            ("agreement_population", "population", pop_missing),
+            ("agreement_stochastic", "ensemble", not ens.get("enabled")),
+        ):
             note = (s.get(key) or {}).get("note")
             verdict = s.get(key.replace("agreement", "agrees"))
             if not note or off:
                 continue
-            if (verdict is False or note.startswith("inconclusive")
-                    or (key != "agreement" and verdict is None)):
+            if (
+                verdict is False
+                or note.startswith("inconclusive")
+                or (key != "agreement" and verdict is None)
+            ):
                 notes.append(f"segment {s['index']} ({name}): {note}")
     if pop_missing and any(s["predicted"] is not None for s in doc["segments"]):
-        notes.append("population theory: not available "
-                     f"({doc['population_theory']['module']} is not installed)")
+        notes.append(
+            "population theory: not available "
+            f"({doc['population_theory']['module']} is not installed)"
+        )
     if ens.get("enabled"):
-        notes.append(f"stochastic ensemble: {ens['runs_per_segment']} runs per segment, "
-                     f"{ens['wall_time_s']:.2f} s of the {ens['budget_s']:g} s budget"
-                     + ("" if ens["complete"] else " (ran out: partial ensembles)"))
+        notes.append(
+            f"stochastic ensemble: {ens['runs_per_segment']} runs per segment, "
+            f"{ens['wall_time_s']:.2f} s of the {ens['budget_s']:g} s budget"
+            + ("" if ens["complete"] else " (ran out: partial ensembles)")
+        )
     return notes
 
 
@@ -148,8 +225,8 @@ def _die(msg: str) -> int:
 def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, signal.default_int_handler)
     args = build_parser().parse_args(argv)
-    from mc_ros.offline.analysis import Rule, RecordingInputError, analyze, load_recording
     from mc_ros.bag import BagError
+    from mc_ros.offline.analysis import RecordingInputError, Rule, analyze, load_recording
 
     remap = {}
     for item in args.topic:
@@ -178,21 +255,30 @@ def main(argv: list[str] | None = None) -> int:
         return _die(f"--ensemble-runs {args.ensemble_runs}: at least 4 runs")
     rule = Rule(transient=transient, transient_max_fraction=args.transient_max_fraction)
     try:
-        rec = load_recording(args.path, topics=remap, params=params, overrides=overrides,
-                             node=args.node)
+        rec = load_recording(
+            args.path, topics=remap, params=params, overrides=overrides, node=args.node
+        )
     except (BagError, RecordingInputError, ParameterError) as exc:
         return _die(str(exc))
     except OSError as exc:
         return _die(f"{args.path!r}: {exc.strerror or exc}")
     if rec.truncated:
         repair = f"mc_repair {shlex.quote(str(rec.path))} OUT"
-        print(f"mc_analyze: warning: {rec.recovery}; `{repair}` rewrites what was recovered "
-              "into a valid bag that other tools (mcap, rosbags, ros2 bag) open",
-              file=sys.stderr)
-    result = analyze(rec, rule=rule, predict_=not args.no_predict,
-                     limit_cycle=not args.no_limit_cycle, keep_data=bool(args.report),
-                     ensemble=not args.no_ensemble, ensemble_budget_s=args.ensemble_budget,
-                     ensemble_runs=args.ensemble_runs)
+        print(
+            f"mc_analyze: warning: {rec.recovery}; `{repair}` rewrites what was recovered "
+            "into a valid bag that other tools (mcap, rosbags, ros2 bag) open",
+            file=sys.stderr,
+        )
+    result = analyze(
+        rec,
+        rule=rule,
+        predict_=not args.no_predict,
+        limit_cycle=not args.no_limit_cycle,
+        keep_data=bool(args.report),
+        ensemble=not args.no_ensemble,
+        ensemble_budget_s=args.ensemble_budget,
+        ensemble_runs=args.ensemble_runs,
+    )
     doc = result.to_json()
     if args.report:
         from mc_ros.offline.analysis.report import write_report

@@ -50,8 +50,13 @@ PAPER_OVERLAY_POINTS = 200
 #: phase codes of the population grid (NFP: not drawn)
 POPULATION_CODES = {"S": 0, "SS": 1, "US": 2, "U": 3, "NFP": 4}
 PSEUDO = ("Omega",)
-UNITS = {"v_u": (1e-6, "um/s"), "f_d": (1e-12, "pN"), "v_b": (1e-6, "um/s"),
-         "f_s": (1e-12, "pN"), "F_b": (1e-12, "pN")}
+UNITS = {
+    "v_u": (1e-6, "um/s"),
+    "f_d": (1e-12, "pN"),
+    "v_b": (1e-6, "um/s"),
+    "f_s": (1e-12, "pN"),
+    "F_b": (1e-12, "pN"),
+}
 
 
 def _si_axes(p: Params, axes: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -63,8 +68,10 @@ def _si_axes(p: Params, axes: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         elif k in PARAM_SPECS:
             out[k] = v
         else:
-            raise ParameterError(f"unknown axis parameter {k!r}; known: "
-                                 f"{', '.join(list(PARAM_SPECS) + list(PSEUDO))}")
+            raise ParameterError(
+                f"unknown axis parameter {k!r}; known: "
+                f"{', '.join(list(PARAM_SPECS) + list(PSEUDO))}"
+            )
     return out
 
 
@@ -73,17 +80,25 @@ def compute(p: Params, xname: str, xs: np.ndarray, yname: str, ys: np.ndarray) -
     xs, ys = np.asarray(xs, float), np.asarray(ys, float)
     axes = _si_axes(p, {yname: ys, xname: xs})  # rows y, columns x
     code, info = model.phase_grid(p, **axes)
-    return {"x_name": xname, "y_name": yname, "x": xs, "y": ys,
-            "phase": code.astype(np.int8), "phase_names": np.array(list(model.PHASES)),
-            "hopf_function": info["hopf_function"], "discriminant": info["discriminant"],
-            "linear_frequency_hz": info["hopf_frequency_hz"],
-            "fixed_point_exists": np.asarray(info["fixed_point_exists"]),
-            "saddle_node_N_c": float(model.saddle_node_N_c(p.dimensionless())),
-            "params_json": json.dumps(p.to_dict())}
+    return {
+        "x_name": xname,
+        "y_name": yname,
+        "x": xs,
+        "y": ys,
+        "phase": code.astype(np.int8),
+        "phase_names": np.array(list(model.PHASES)),
+        "hopf_function": info["hopf_function"],
+        "discriminant": info["discriminant"],
+        "linear_frequency_hz": info["hopf_frequency_hz"],
+        "fixed_point_exists": np.asarray(info["fixed_point_exists"]),
+        "saddle_node_N_c": float(model.saddle_node_N_c(p.dimensionless())),
+        "params_json": json.dumps(p.to_dict()),
+    }
 
 
-def limit_cycle_map(p: Params, xname: str, xs, yname: str, ys, progress: bool = True,
-                    rtol: float = 1e-8) -> dict:
+def limit_cycle_map(
+    p: Params, xname: str, xs, yname: str, ys, progress: bool = True, rtol: float = 1e-8
+) -> dict:
     """Frequency [Hz] and x_c amplitude [m] (half peak-to-peak) of the limit cycle at every
     US point of the grid (NaN elsewhere), by integration (:func:`mc_ros.core.dynamics.classify`)."""
     from mc_ros.core import dynamics
@@ -139,8 +154,10 @@ def plot_cycle_maps(data: dict, path: Path, title: str) -> None:
     x, xl = _axis(data["x_name"], data["x"])
     y, yl = _axis(data["y_name"], data["y"])
     fig, axs = plt.subplots(1, 2, figsize=(10, 4))
-    for ax, key, lab, sc in ((axs[0], "limit_cycle_frequency_hz", "frequency [Hz]", 1.0),
-                             (axs[1], "limit_cycle_amplitude_x_c", "x_c amplitude [nm]", 1e9)):
+    for ax, key, lab, sc in (
+        (axs[0], "limit_cycle_frequency_hz", "frequency [Hz]", 1.0),
+        (axs[1], "limit_cycle_amplitude_x_c", "x_c amplitude [nm]", 1e9),
+    ):
         m = ax.pcolormesh(x, y, data[key] * sc, shading="nearest", cmap="viridis")
         fig.colorbar(m, ax=ax, label=lab)
         plots.draw_hopf_line(ax, x, y, data["hopf_function"])
@@ -157,40 +174,82 @@ def figure_specs(n: int) -> dict:
     lin = np.linspace
     om_n = max(n // 20, 12)
     return {
-        "fig3a": (P, ("N_c", lin(0.5, 15, n)), ("v_u", lin(0, 9.26e-6, n)),
-                  "Fig. 3a: N_c-v_u plane, Table 1"),
-        "fig5_omega0.1": (P.replace(omega_a=350 * 0.1 / 0.9), ("N_c", lin(0.5, 15, n)),
-                          ("v_u", lin(0, 6e-6, n)), "Fig. 5: Omega = 0.1"),
-        "fig5_omega0.2": (P.replace(omega_a=350 * 0.2 / 0.8), ("N_c", lin(0.5, 15, n)),
-                          ("v_u", lin(0, 6e-6, n)), "Fig. 5: Omega = 0.2"),
-        "fig6": (P.replace(v_u=P.v0), ("N_c", lin(0.5, 20, n)), ("N_m", lin(1, 200, n)),
-                 "Fig. 6: N_m-N_c plane at v_u~ = 1"),
-        "fig7a": (p7, ("v_u", lin(0, 2.75e-6, n)), ("f_d", lin(0.05e-12, 3.75e-12, n)),
-                  "Fig. 7a: k_off = 0, v_u-f_d plane (inferred scales)"),
-        "fig9a": (P.replace(N_c=10.0), ("v_u", lin(0.1e-6, 2.0e-6, om_n)),
-                  ("Omega", lin(0.05, 0.3, om_n)),
-                  "Fig. 9a: limit cycles at N_c = 10 (axes v_u, Omega: inferred)"),
+        "fig3a": (
+            P,
+            ("N_c", lin(0.5, 15, n)),
+            ("v_u", lin(0, 9.26e-6, n)),
+            "Fig. 3a: N_c-v_u plane, Table 1",
+        ),
+        "fig5_omega0.1": (
+            P.replace(omega_a=350 * 0.1 / 0.9),
+            ("N_c", lin(0.5, 15, n)),
+            ("v_u", lin(0, 6e-6, n)),
+            "Fig. 5: Omega = 0.1",
+        ),
+        "fig5_omega0.2": (
+            P.replace(omega_a=350 * 0.2 / 0.8),
+            ("N_c", lin(0.5, 15, n)),
+            ("v_u", lin(0, 6e-6, n)),
+            "Fig. 5: Omega = 0.2",
+        ),
+        "fig6": (
+            P.replace(v_u=P.v0),
+            ("N_c", lin(0.5, 20, n)),
+            ("N_m", lin(1, 200, n)),
+            "Fig. 6: N_m-N_c plane at v_u~ = 1",
+        ),
+        "fig7a": (
+            p7,
+            ("v_u", lin(0, 2.75e-6, n)),
+            ("f_d", lin(0.05e-12, 3.75e-12, n)),
+            "Fig. 7a: k_off = 0, v_u-f_d plane (inferred scales)",
+        ),
+        "fig9a": (
+            P.replace(N_c=10.0),
+            ("v_u", lin(0.1e-6, 2.0e-6, om_n)),
+            ("Omega", lin(0.05, 0.3, om_n)),
+            "Fig. 9a: limit cycles at N_c = 10 (axes v_u, Omega: inferred)",
+        ),
     }
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
-        prog="mc_phase_diagram", description=__doc__.split("\n\n")[0],
+        prog="mc_phase_diagram",
+        description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="\n\n".join(__doc__.split("\n\n")[1:]))
+        epilog="\n\n".join(__doc__.split("\n\n")[1:]),
+    )
     ap.add_argument("overrides", nargs="*", metavar="name=value", help="SI parameter overrides")
     ap.add_argument("--params-file", metavar="YAML", help="ROS 2 parameter file or preset name")
-    ap.add_argument("--figure", action="append", default=None,
-                    help="fig3a, fig5, fig6, fig7a, fig9a or all (repeatable; default fig3a)")
+    ap.add_argument(
+        "--figure",
+        action="append",
+        default=None,
+        help="fig3a, fig5, fig6, fig7a, fig9a or all (repeatable; default fig3a)",
+    )
     ap.add_argument("--x", nargs=3, metavar=("NAME", "LO", "HI"), help="custom x axis (SI)")
     ap.add_argument("--y", nargs=3, metavar=("NAME", "LO", "HI"), help="custom y axis (SI)")
-    ap.add_argument("-n", "--points", type=int, default=None,
-                    help="grid points per axis (default 400; 12 with --theory population)")
-    ap.add_argument("--theory", choices=THEORIES, default="meanfield",
-                    help="meanfield: the paper's ODE (default); population: the population "
-                         "model's N_c-v_u plane with the paper's lines overlaid")
-    ap.add_argument("--processes", type=int, default=2,
-                    help="worker processes of --theory population (default 2)")
+    ap.add_argument(
+        "-n",
+        "--points",
+        type=int,
+        default=None,
+        help="grid points per axis (default 400; 12 with --theory population)",
+    )
+    ap.add_argument(
+        "--theory",
+        choices=THEORIES,
+        default="meanfield",
+        help="meanfield: the paper's ODE (default); population: the population "
+        "model's N_c-v_u plane with the paper's lines overlaid",
+    )
+    ap.add_argument(
+        "--processes",
+        type=int,
+        default=2,
+        help="worker processes of --theory population (default 2)",
+    )
     ap.add_argument("--out", default="phase_diagrams", help="output directory")
     ap.add_argument("--no-plot", action="store_true", help="write data only")
     args = ap.parse_args(argv)
@@ -217,24 +276,31 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def population_compute(p: Params, N_c: np.ndarray, v_u: np.ndarray, processes: int = 2,
-                       progress: bool = True) -> dict:
+def population_compute(
+    p: Params, N_c: np.ndarray, v_u: np.ndarray, processes: int = 2, progress: bool = True
+) -> dict:
     """The population model's phase codes (0 S, 1 SS, 2 US, 3 U, 4 NFP), frequency [Hz] and
     rightmost real part [1/s] on the N_c x v_u grid; arrays of shape (len(v_u), len(N_c)),
     rows along v_u as :func:`compute` has them."""
     from mc_ros.core import population
 
-    bar = Progress(len(N_c) * len(v_u), "auto" if progress else "never", unit="points",
-                   digits=0)
+    bar = Progress(len(N_c) * len(v_u), "auto" if progress else "never", unit="points", digits=0)
     try:
         d = population.phase_diagram(p, N_c, v_u, processes=processes, progress=bar.update)
     finally:
         bar.close()
     codes = np.vectorize(lambda s: POPULATION_CODES.get(str(s), 4))(d["phase"]).astype(float)
-    return {"x_name": "N_c", "y_name": "v_u", "x": np.asarray(N_c, float),
-            "y": np.asarray(v_u, float), "phase": codes.T, "phase_names": list(POPULATION_CODES),
-            "frequency_hz": d["frequency_hz"].T, "leading_real": d["leading_real"].T,
-            "parameters": json.dumps(p.to_dict())}
+    return {
+        "x_name": "N_c",
+        "y_name": "v_u",
+        "x": np.asarray(N_c, float),
+        "y": np.asarray(v_u, float),
+        "phase": codes.T,
+        "phase_names": list(POPULATION_CODES),
+        "frequency_hz": d["frequency_hz"].T,
+        "leading_real": d["leading_real"].T,
+        "parameters": json.dumps(p.to_dict()),
+    }
 
 
 def plot_population(data: dict, paper: dict, path: Path, title: str) -> None:
@@ -256,10 +322,16 @@ def plot_population(data: dict, paper: dict, path: Path, title: str) -> None:
     py, _ = _axis("v_u", paper["y"])
     plots.draw_phase_boundaries(ax, px, py, paper)
     ax.add_artist(ax.get_legend())
-    ax.legend(handles=[Line2D([], [], color="m", label="population: Hopf"),
-                       Line2D([], [], color="k", label="paper: Hopf"),
-                       Line2D([], [], color="k", ls=":", label="paper: saddle node")],
-              loc="lower right", fontsize=6, framealpha=0.8)
+    ax.legend(
+        handles=[
+            Line2D([], [], color="m", label="population: Hopf"),
+            Line2D([], [], color="k", label="paper: Hopf"),
+            Line2D([], [], color="k", ls=":", label="paper: saddle node"),
+        ],
+        loc="lower right",
+        fontsize=6,
+        framealpha=0.8,
+    )
     ax.set_xlim(x[0], x[-1])
     ax.set_ylim(min(py[0], y[0]), y[-1])
     ax.set_xlabel(xl)
@@ -271,11 +343,15 @@ def plot_population(data: dict, paper: dict, path: Path, title: str) -> None:
 def _population_plane(args) -> tuple[Params, np.ndarray, np.ndarray, str]:
     """(params, N_c axis, v_u axis [m/s], plane name) of ``--theory population``."""
     if args.figure and set(args.figure) - {"fig3a"}:
-        raise ParameterError("--theory population draws the N_c-v_u plane only (fig3a or "
-                             "--x N_c LO HI --y v_u LO HI)")
+        raise ParameterError(
+            "--theory population draws the N_c-v_u plane only (fig3a or "
+            "--x N_c LO HI --y v_u LO HI)"
+        )
     if args.points < 2 or args.points > 400:
-        raise ParameterError(f"--points = {args.points} out of range [2, 400] for the "
-                             "population model (~0.2 s per point)")
+        raise ParameterError(
+            f"--points = {args.points} out of range [2, 400] for the "
+            "population model (~0.2 s per point)"
+        )
     if args.processes < 1:
         raise ParameterError(f"--processes = {args.processes} must be >= 1")
     p, _ = load_params(args.params_file, args.overrides)
@@ -305,13 +381,22 @@ def population_main(args) -> int:
     np.savez_compressed(out / f"{name}.npz", **data)
     if not args.no_plot:
         m = PAPER_OVERLAY_POINTS
-        paper = compute(p, "N_c", np.linspace(N_c[0], N_c[-1], m), "v_u",
-                        np.linspace(0.0, v_u[-1], m))
-        plot_population(data, paper, out / f"{name}.png",
-                        "population model (colours, magenta Hopf line) and the paper's lines")
+        paper = compute(
+            p, "N_c", np.linspace(N_c[0], N_c[-1], m), "v_u", np.linspace(0.0, v_u[-1], m)
+        )
+        plot_population(
+            data,
+            paper,
+            out / f"{name}.png",
+            "population model (colours, magenta Hopf line) and the paper's lines",
+        )
     counts = {k: int(np.sum(data["phase"] == c)) for k, c in POPULATION_CODES.items()}
-    print(f"{name}: {out / name}.npz" + ("" if args.no_plot else f", {out / name}.png")
-          + "; phases " + ", ".join(f"{k} {v}" for k, v in counts.items() if v))
+    print(
+        f"{name}: {out / name}.npz"
+        + ("" if args.no_plot else f", {out / name}.png")
+        + "; phases "
+        + ", ".join(f"{k} {v}" for k, v in counts.items() if v)
+    )
     return 0
 
 
@@ -336,7 +421,9 @@ def _jobs(args) -> dict:
     for w in wanted:
         keys = [k for k in specs if k == w or k.startswith(w + "_")]
         if not keys:
-            raise ParameterError(f"unknown figure {w!r}; known: fig3a, fig5, fig6, fig7a, fig9a, all")
+            raise ParameterError(
+                f"unknown figure {w!r}; known: fig3a, fig5, fig6, fig7a, fig9a, all"
+            )
         for k in keys:
             p, xa, ya, title = specs[k]
             if args.params_file:

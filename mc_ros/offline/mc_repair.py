@@ -30,13 +30,18 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog=PROG,
         description="Rewrite a truncated or damaged bag (directory or .mcap) into a valid bag "
-                    "directory (summary, footer, metadata.yaml, mc_ros record) that mcap, "
-                    "rosbags and ros2 bag open; report what was recovered and what was lost.",
-        epilog="example: mc_repair sim_node_2025_01_31-12_00_00 sim_node_repaired")
+        "directory (summary, footer, metadata.yaml, mc_ros record) that mcap, "
+        "rosbags and ros2 bag open; report what was recovered and what was lost.",
+        epilog="example: mc_repair sim_node_2025_01_31-12_00_00 sim_node_repaired",
+    )
     ap.add_argument("input", metavar="IN", help="bag directory or .mcap file to repair")
     ap.add_argument("output", metavar="OUT", help="new bag directory to write (must not exist)")
-    ap.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd",
-                    help="chunk compression of OUT (default zstd, as sim_node records)")
+    ap.add_argument(
+        "--compression",
+        choices=("zstd", "lz4", "none"),
+        default="zstd",
+        help="chunk compression of OUT (default zstd, as sim_node records)",
+    )
     return ap
 
 

@@ -34,20 +34,28 @@ from pathlib import Path
 
 import numpy as np
 
-from mc_ros.util.cli_types import OneLineParser, parse_args, count, positive
+from mc_ros.bag.parameter_events import event_value
 from mc_ros.core.params import PARAM_SPECS, ParameterError, Params, load_params
 from mc_ros.offline.run_settings import add_run_options, run_settings
 from mc_ros.offline.schedule import normalize_schedule, parse_schedule_text, run_schedule
+from mc_ros.sim import SAMPLE_FIELDS, Samples, make_simulator
+from mc_ros.util.cli_types import OneLineParser, count, parse_args, positive
 from mc_ros.util.errors import McRosError
 from mc_ros.util.progress import Progress
-from mc_ros.bag.parameter_events import event_value
-from mc_ros.sim import (SAMPLE_FIELDS, Samples,
-                        make_simulator)
 
 __all__ = ["main", "WRITERS", "SimulateError", "run"]
 
-UNITS = {"t": "s", "k": "1", "n_m": "1", "n_c": "1", "x_c": "m", "y": "m", "traction": "N",
-         "substrate_displacement": "m", "filament_position": "m"}
+UNITS = {
+    "t": "s",
+    "k": "1",
+    "n_m": "1",
+    "n_c": "1",
+    "x_c": "m",
+    "y": "m",
+    "traction": "N",
+    "substrate_displacement": "m",
+    "filament_position": "m",
+}
 
 
 class SimulateError(McRosError):
@@ -57,6 +65,7 @@ class SimulateError(McRosError):
 # ---------------------------------------------------------------------------------------------
 # Writers
 # ---------------------------------------------------------------------------------------------
+
 
 class NpzWriter:
     """Collects the samples and writes one compressed ``.npz`` at close."""
@@ -72,9 +81,12 @@ class NpzWriter:
         p: Params = self.info["params"]
         extra = {f"param_{k}": np.float64(v) for k, v in p.to_dict().items()}
         np.savez_compressed(
-            self.path, **s.as_dict(), **extra,
+            self.path,
+            **s.as_dict(),
+            **extra,
             params_json=np.array(json.dumps(self.info["params_si"])),
-            model=np.array(self.info["model"]), seed=np.int64(self.info["seed"]),
+            model=np.array(self.info["model"]),
+            seed=np.int64(self.info["seed"]),
             sample_period=np.float64(self.info["sample_period"]),
             events=np.array(s.events, dtype=str),
         )
@@ -85,14 +97,17 @@ class CsvWriter:
 
     def __init__(self, path: Path, info: dict):
         self.f = open(path, "w", newline="")
-        self.f.write(",".join(f"{n} [{UNITS[n]}]" if UNITS[n] != "1" else n
-                              for n in SAMPLE_FIELDS) + "\n")
+        self.f.write(
+            ",".join(f"{n} [{UNITS[n]}]" if UNITS[n] != "1" else n for n in SAMPLE_FIELDS) + "\n"
+        )
 
     def write(self, s: Samples) -> None:
         cols = [getattr(s, n) for n in SAMPLE_FIELDS]
         for row in zip(*cols):
-            self.f.write(",".join(str(int(v)) if i == 1 else repr(float(v))
-                                  for i, v in enumerate(row)) + "\n")
+            self.f.write(
+                ",".join(str(int(v)) if i == 1 else repr(float(v)) for i, v in enumerate(row))
+                + "\n"
+            )
 
     def close(self) -> None:
         self.f.close()
@@ -112,9 +127,15 @@ class McapWriter:
         self.written = bag  # what the summary line names: the bag directory
         try:
             self.recorder = SessionRecorder(
-                bag, info["params"], publish_rate=1.0 / info["sample_period"],
-                seed=info["seed"], model=info["model"], first_sample=None,
-                metadata={"writer": "mc_simulate"}, parameter_events_topic=False)
+                bag,
+                info["params"],
+                publish_rate=1.0 / info["sample_period"],
+                seed=info["seed"],
+                model=info["model"],
+                first_sample=None,
+                metadata={"writer": "mc_simulate"},
+                parameter_events_topic=False,
+            )
         except RecordingError as exc:
             raise SimulateError(f"--out {str(path)!r}: {exc}") from None
 
@@ -125,7 +146,8 @@ class McapWriter:
         """Record a ``/parameter_events`` message as sim_node does, stamped at sample k_next
         (the first sample computed with the new values)."""
         self.recorder.parameter_event(
-            k_next, changed={n: event_value(n, v) for n, v in changes.items()})
+            k_next, changed={n: event_value(n, v) for n, v in changes.items()}
+        )
 
     def close(self) -> None:
         self.recorder.close()
@@ -148,66 +170,108 @@ def build_parser() -> argparse.ArgumentParser:
     ap = OneLineParser(
         prog="mc_simulate",
         description="Simulate the motor-clutch model (stochastic per-molecule kernel or "
-                    "mean-field ODE) and write the samples. All values in SI units.",
+        "mean-field ODE) and write the samples. All values in SI units.",
         epilog=f"Parameters and their SI units: {units}. Outputs: t [s], n_m, n_c (counts), "
-               "x_c, y [m] (mean extensions; x_c < 0 when the filament pulls retrograde), "
-               "traction [N] (sum of clutch forces, signed), substrate_displacement [m] "
-               "(traction / k_s), filament_position [m].",
+        "x_c, y [m] (mean extensions; x_c < 0 when the filament pulls retrograde), "
+        "traction [N] (sum of clutch forces, signed), substrate_displacement [m] "
+        "(traction / k_s), filament_position [m].",
     )
-    ap.add_argument("overrides", nargs="*", metavar="name=value",
-                    help="parameter override in SI units, e.g. N_c=10 v_u=6.17e-7 (m/s)")
-    ap.add_argument("--params-file", metavar="PATH|PRESET",
-                    help="ROS 2 parameter YAML file or preset name from config/ "
-                         "(e.g. stochastic_cycles)")
-    ap.add_argument("--duration", type=positive("duration"), default=10.0, metavar="S",
-                    help="simulated time [s] (default 10)")
+    ap.add_argument(
+        "overrides",
+        nargs="*",
+        metavar="name=value",
+        help="parameter override in SI units, e.g. N_c=10 v_u=6.17e-7 (m/s)",
+    )
+    ap.add_argument(
+        "--params-file",
+        metavar="PATH|PRESET",
+        help="ROS 2 parameter YAML file or preset name from config/ (e.g. stochastic_cycles)",
+    )
+    ap.add_argument(
+        "--duration",
+        type=positive("duration"),
+        default=10.0,
+        metavar="S",
+        help="simulated time [s] (default 10)",
+    )
     ap.add_argument("--seed", type=count("seed"), default=None, help="random seed (default 0)")
-    ap.add_argument("--model", choices=SIM_MODELS, default=None,
-                    help="stochastic per-molecule kernel (default), mean-field ODE, or the "
-                         "population model (the kernel's large-N limit, docs/population.md)")
+    ap.add_argument(
+        "--model",
+        choices=SIM_MODELS,
+        default=None,
+        help="stochastic per-molecule kernel (default), mean-field ODE, or the "
+        "population model (the kernel's large-N limit, docs/population.md)",
+    )
     add_run_options(ap)
-    ap.add_argument("--change", action="append", default=[], metavar="T:name=value[,...]",
-                    help="change parameters at simulated time T [s] (repeatable), e.g. "
-                         "--change 5:v_u=1.2e-6 --change 10:N_c=8,v_u=6e-7; recorded as "
-                         "/parameter_events in .mcap output, listed in the events otherwise")
-    ap.add_argument("--out", metavar="PATH",
-                    help="output file: .npz, .csv, or .mcap (a rosbag2-style bag directory PATH "
-                         "without .mcap, as sim_node records); "
-                         "without it only a summary is printed")
-    ap.add_argument("--progress", choices=("auto", "always", "never"), default="auto",
-                    help="progress bar on stderr (auto: when stderr is a terminal and the run "
-                         "takes more than a second)")
+    ap.add_argument(
+        "--change",
+        action="append",
+        default=[],
+        metavar="T:name=value[,...]",
+        help="change parameters at simulated time T [s] (repeatable), e.g. "
+        "--change 5:v_u=1.2e-6 --change 10:N_c=8,v_u=6e-7; recorded as "
+        "/parameter_events in .mcap output, listed in the events otherwise",
+    )
+    ap.add_argument(
+        "--out",
+        metavar="PATH",
+        help="output file: .npz, .csv, or .mcap (a rosbag2-style bag directory PATH "
+        "without .mcap, as sim_node records); "
+        "without it only a summary is printed",
+    )
+    ap.add_argument(
+        "--progress",
+        choices=("auto", "always", "never"),
+        default="auto",
+        help="progress bar on stderr (auto: when stderr is a terminal and the run "
+        "takes more than a second)",
+    )
     return ap
 
 
 def run(args) -> dict:
     """Run from parsed arguments; returns a summary dict. Raises SimulateError/ParameterError."""
     params, extra = load_params(args.params_file, args.overrides)
-    rs = run_settings(extra, models=SIM_MODELS, model=args.model,
-                      seed=args.seed, sample_period=args.sample_period,
-                      max_step=args.max_step, law=args.law)
+    rs = run_settings(
+        extra,
+        models=SIM_MODELS,
+        model=args.model,
+        seed=args.seed,
+        sample_period=args.sample_period,
+        max_step=args.max_step,
+        law=args.law,
+    )
     model, seed, sp, options = rs.model, rs.seed, rs.sample_period, rs.options
 
     schedule = normalize_schedule(parse_schedule_text(args.change), args.duration)
     for _t, ch in schedule:
         bad = [k for k in ch if k not in PARAM_SPECS]
         if bad:
-            raise SimulateError(f"--change: {bad[0]!r} is not a model parameter; known: "
-                                f"{', '.join(PARAM_SPECS)}")
+            raise SimulateError(
+                f"--change: {bad[0]!r} is not a model parameter; known: {', '.join(PARAM_SPECS)}"
+            )
         params.replace(**ch)  # validate values now, before anything runs
     writer = None
     out = Path(args.out) if args.out else None
     if out is not None:
         factory = WRITERS.get(out.suffix.lower())
         if factory is None:
-            raise SimulateError(f"--out {args.out!r}: unknown extension {out.suffix!r}; "
-                                f"use one of {', '.join(WRITERS)}")
+            raise SimulateError(
+                f"--out {args.out!r}: unknown extension {out.suffix!r}; "
+                f"use one of {', '.join(WRITERS)}"
+            )
         if not out.parent.is_dir():
-            raise SimulateError(f"--out {args.out!r}: directory {str(out.parent)!r} "
-                                "does not exist")
+            raise SimulateError(f"--out {args.out!r}: directory {str(out.parent)!r} does not exist")
     sim = make_simulator(model, params, seed=seed, sample_period=sp, **options)
-    info = {"params": params, "params_si": params.to_dict(), "model": model, "seed": seed,
-            "sample_period": sp, "duration": args.duration, "options": options}
+    info = {
+        "params": params,
+        "params_si": params.to_dict(),
+        "model": model,
+        "seed": seed,
+        "sample_period": sp,
+        "duration": args.duration,
+        "options": options,
+    }
     if out is not None:
         try:
             writer = factory(out, info)
@@ -229,15 +293,18 @@ def run(args) -> dict:
         prog.update(sim.t)
 
     def on_change(k: int, changes: dict, sim_events: list[str]) -> None:
-        events.append(f"t = {(k - 1) * sp:g} s: " + ", ".join(
-            f"{name} = {v:g}" for name, v in changes.items()))
+        events.append(
+            f"t = {(k - 1) * sp:g} s: "
+            + ", ".join(f"{name} = {v:g}" for name, v in changes.items())
+        )
         events.extend(sim_events)
         if writer is not None and hasattr(writer, "parameter_change"):
             writer.parameter_change(k, changes)
 
     try:
-        run_schedule(sim, schedule, n_total, chunk=chunk, on_samples=on_samples,
-                     on_change=on_change)
+        run_schedule(
+            sim, schedule, n_total, chunk=chunk, on_samples=on_samples, on_change=on_change
+        )
         rest = args.duration - sim.t
         if rest > 1e-9 * sp:
             sim.advance(rest)
@@ -247,9 +314,15 @@ def run(args) -> dict:
         if writer is not None:
             writer.close()
     means = {k: v / n_total for k, v in acc.items()} if n_total else {}
-    return {"model": model, "samples": n_total, "t_end": sim.t, "regime": sim.regime,
-            "means": means, "events": events,
-            "out": str(getattr(writer, "written", out)) if out else None}
+    return {
+        "model": model,
+        "samples": n_total,
+        "t_end": sim.t,
+        "regime": sim.regime,
+        "means": means,
+        "events": events,
+        "out": str(getattr(writer, "written", out)) if out else None,
+    }
 
 
 def main(argv=None) -> int:
@@ -262,11 +335,15 @@ def main(argv=None) -> int:
         print(f"mc_simulate: error: {exc}", file=sys.stderr)
         return 2
     m = summary["means"]
-    line = (f"{summary['model']}: {summary['samples']} samples to t = {summary['t_end']:g} s, "
-            f"regime {summary['regime']}")
+    line = (
+        f"{summary['model']}: {summary['samples']} samples to t = {summary['t_end']:g} s, "
+        f"regime {summary['regime']}"
+    )
     if m:
-        line += (f"; means n_m {m['n_m']:.4g}, n_c {m['n_c']:.4g}, y {m['y'] * 1e9:.4g} nm, "
-                 f"x_c {m['x_c'] * 1e9:.4g} nm, traction {m['traction'] * 1e12:.4g} pN")
+        line += (
+            f"; means n_m {m['n_m']:.4g}, n_c {m['n_c']:.4g}, y {m['y'] * 1e9:.4g} nm, "
+            f"x_c {m['x_c'] * 1e9:.4g} nm, traction {m['traction'] * 1e12:.4g} pN"
+        )
     if summary["out"]:
         line += f" -> {summary['out']}"
     print(line)

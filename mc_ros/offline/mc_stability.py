@@ -34,33 +34,64 @@ POPULATION_HOPF_POINTS = 16
 
 
 def build_parser() -> argparse.ArgumentParser:
-    specs = "\n".join(f"  {s.name:<9} [{s.unit}] {s.description}; range {s.range_text()}"
-                      for s in PARAM_SPECS.values())
+    specs = "\n".join(
+        f"  {s.name:<9} [{s.unit}] {s.description}; range {s.range_text()}"
+        for s in PARAM_SPECS.values()
+    )
     ap = argparse.ArgumentParser(
         prog="mc_stability",
         description="Fixed point, quartic coefficients, eigenvalues and phase (S, SS, US, U) "
-                    "of the mean-field motor-clutch model (Ghosh et al., arXiv:2011.13767).",
+        "of the mean-field motor-clutch model (Ghosh et al., arXiv:2011.13767).",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog=f"parameters (SI units, defaults: Table 1 with the printed scales):\n{specs}\n\n"
-               "example: mc_stability N_c=10 v_u=6.0e-7 --boundaries --integrate --json")
-    ap.add_argument("overrides", nargs="*", metavar="name=value",
-                    help="parameter override in SI units, e.g. v_u=1.2e-6")
-    ap.add_argument("--params-file", metavar="YAML",
-                    help=f"ROS 2 parameter file or preset name ({', '.join(list_presets())})")
+        "example: mc_stability N_c=10 v_u=6.0e-7 --boundaries --integrate --json",
+    )
+    ap.add_argument(
+        "overrides",
+        nargs="*",
+        metavar="name=value",
+        help="parameter override in SI units, e.g. v_u=1.2e-6",
+    )
+    ap.add_argument(
+        "--params-file",
+        metavar="YAML",
+        help=f"ROS 2 parameter file or preset name ({', '.join(list_presets())})",
+    )
     ap.add_argument("--json", action="store_true", help="print one JSON object")
-    ap.add_argument("--theory", choices=THEORIES, default="meanfield",
-                    help="meanfield: the paper's ODE (default); population: its large-N "
-                         "kernel limit over molecule extensions (docs/population.md)")
-    ap.add_argument("--boundaries", action="store_true",
-                    help="add the Hopf, node/spiral and saddle-node boundaries crossing this N_c")
-    ap.add_argument("--v-u-max", type=float, default=None, metavar="M_PER_S",
-                    help="upper end of the v_u search for --boundaries [m/s] (default 15 v0)")
-    ap.add_argument("--integrate", action="store_true",
-                    help="integrate the ODE and classify the trajectory")
-    ap.add_argument("--force-velocity", choices=("linear", "piecewise"), default="linear",
-                    help="force-velocity law for --integrate (default linear, as Appendix A)")
-    ap.add_argument("--method", choices=("LSODA", "Radau", "BDF", "RK45"), default="LSODA",
-                    help="scipy solver for --integrate (the piecewise law always uses RK45)")
+    ap.add_argument(
+        "--theory",
+        choices=THEORIES,
+        default="meanfield",
+        help="meanfield: the paper's ODE (default); population: its large-N "
+        "kernel limit over molecule extensions (docs/population.md)",
+    )
+    ap.add_argument(
+        "--boundaries",
+        action="store_true",
+        help="add the Hopf, node/spiral and saddle-node boundaries crossing this N_c",
+    )
+    ap.add_argument(
+        "--v-u-max",
+        type=float,
+        default=None,
+        metavar="M_PER_S",
+        help="upper end of the v_u search for --boundaries [m/s] (default 15 v0)",
+    )
+    ap.add_argument(
+        "--integrate", action="store_true", help="integrate the ODE and classify the trajectory"
+    )
+    ap.add_argument(
+        "--force-velocity",
+        choices=("linear", "piecewise"),
+        default="linear",
+        help="force-velocity law for --integrate (default linear, as Appendix A)",
+    )
+    ap.add_argument(
+        "--method",
+        choices=("LSODA", "Radau", "BDF", "RK45"),
+        default="LSODA",
+        help="scipy solver for --integrate (the piecewise law always uses RK45)",
+    )
     return ap
 
 
@@ -93,15 +124,20 @@ def _fmt(x) -> str:
 def print_table(out: dict, stream=sys.stdout) -> None:
     p = out["parameters"]
     w = stream.write
-    w(f"mc_stability  N_c = {p['N_c']:g}, v_u = {p['v_u']:.6g} m/s "
-      f"(v_u~ = {out['dimensionless']['v_u']:.6g}), N_m = {p['N_m']:g}\n")
+    w(
+        f"mc_stability  N_c = {p['N_c']:g}, v_u = {p['v_u']:.6g} m/s "
+        f"(v_u~ = {out['dimensionless']['v_u']:.6g}), N_m = {p['N_m']:g}\n"
+    )
     w(f"  phase                     {out['phase']}\n")
     w(f"  fixed point exists        {out['fixed_point_exists']}\n")
     fp = out["fixed_point"]
     if fp:
-        w(f"  x_c0 [m]                  {fp['x_c']:.6g}\n  y0 [m]                    {fp['y']:.6g}\n"
-          f"  n_m0                      {fp['n_m']:.6g}\n  n_c0 (stable branch)      "
-          f"{fp['n_c']:.6g}\n  n_c0 (unstable branch)    {_fmt(out['unstable_branch_n_c'])}\n")
+        w(
+            f"  x_c0 [m]                  {fp['x_c']:.6g}\n"
+            f"  y0 [m]                    {fp['y']:.6g}\n"
+            f"  n_m0                      {fp['n_m']:.6g}\n  n_c0 (stable branch)      "
+            f"{fp['n_c']:.6g}\n  n_c0 (unstable branch)    {_fmt(out['unstable_branch_n_c'])}\n"
+        )
     c = out["coefficients"]
     w("  A, B, C, D                " + ", ".join(_fmt(c[k]) for k in "ABCD") + "\n")
     for re, im in out["eigenvalues"]:
@@ -111,15 +147,21 @@ def print_table(out: dict, stream=sys.stdout) -> None:
     w(f"  saddle node N_c*          {_fmt(out['saddle_node_N_c'])}\n")
     if "boundaries" in out:
         b = out["boundaries"]
-        w("  Hopf v_u [m/s]            " + (", ".join(_fmt(v) for v in b["hopf_v_u"]) or "-")
-          + "\n  node/spiral v_u [m/s]     "
-          + (", ".join(_fmt(v) for v in b["node_spiral_v_u"]) or "-") + "\n")
+        w(
+            "  Hopf v_u [m/s]            "
+            + (", ".join(_fmt(v) for v in b["hopf_v_u"]) or "-")
+            + "\n  node/spiral v_u [m/s]     "
+            + (", ".join(_fmt(v) for v in b["node_spiral_v_u"]) or "-")
+            + "\n"
+        )
         lo, hi = b["v_u_searched"]
         w(f"  v_u searched [m/s]        {_fmt(lo)} .. {_fmt(hi)}\n")
     if "trajectory" in out:
         t = out["trajectory"]
-        w(f"  trajectory                {t['class']}  f = {_fmt(t['frequency_hz'])} Hz, "
-          f"amplitude x_c = {_fmt(t['amplitude_x_c'])} m\n")
+        w(
+            f"  trajectory                {t['class']}  f = {_fmt(t['frequency_hz'])} Hz, "
+            f"amplitude x_c = {_fmt(t['amplitude_x_c'])} m\n"
+        )
 
 
 def _clean(obj):
@@ -143,13 +185,16 @@ def population_json(p: Params, args) -> dict:
         print(f"mc_stability: population: no steady state: {out['error']}", file=sys.stderr)
     if args.boundaries and "error" not in out:
         v_hi = args.v_u_max if args.v_u_max is not None else 20 * p.v0
-        hv = population.hopf_points_vu(p, (min(0.05 * p.v0, 0.5 * v_hi), v_hi),
-                                       POPULATION_HOPF_POINTS)
+        hv = population.hopf_points_vu(
+            p, (min(0.05 * p.v0, 0.5 * v_hi), v_hi), POPULATION_HOPF_POINTS
+        )
         hn = population.hopf_points_Nc(p, None, POPULATION_HOPF_POINTS)
         out["hopf_v_u"] = [h["v_u"] for h in hv["hopf"]]
         out["hopf_N_c"] = [h["N_c"] for h in hn["hopf"]]
-        out["hopf_frequency_hz"] = {"v_u": [h["frequency_hz"] for h in hv["hopf"]],
-                                    "N_c": [h["frequency_hz"] for h in hn["hopf"]]}
+        out["hopf_frequency_hz"] = {
+            "v_u": [h["frequency_hz"] for h in hv["hopf"]],
+            "N_c": [h["frequency_hz"] for h in hn["hopf"]],
+        }
         out["v_u_searched"], out["N_c_searched"] = hv["searched"], hn["searched"]
     if args.integrate and "error" not in out:
         tr = population.integrate(p, POPULATION_T_END, resolution=POPULATION_RESOLUTION)
@@ -167,22 +212,36 @@ def print_population_table(out: dict, stream=sys.stdout) -> None:
         w(f"  error                     {out['error']}\n")
     for i, s in enumerate(out["steady_states"]):
         w(f"  steady state {i + 1} ({s['phase']})\n")
-        for k, unit in (("x_c", "m"), ("y", "m"), ("n_m", ""), ("n_c", ""), ("traction", "N"),
-                        ("filament_velocity", "m/s")):
+        for k, unit in (
+            ("x_c", "m"),
+            ("y", "m"),
+            ("n_m", ""),
+            ("n_c", ""),
+            ("traction", "N"),
+            ("filament_velocity", "m/s"),
+        ):
             w(f"    {k + (f' [{unit}]' if unit else ''):<24}{_fmt(s[k])}\n")
     for re, im in out["eigenvalues"]:
         w(f"  eigenvalue [1/s]          {re:.6g} {'+' if im >= 0 else '-'} {abs(im):.6g} i\n")
     w(f"  oscillation freq. [Hz]    {_fmt(out['oscillation_frequency_hz'])}\n")
     if "hopf_v_u" in out:
-        w("  Hopf v_u [m/s]            " + (", ".join(_fmt(v) for v in out["hopf_v_u"]) or "-")
-          + f"  (searched {_fmt(out['v_u_searched'][0])} .. {_fmt(out['v_u_searched'][1])})\n")
-        w("  Hopf N_c                  " + (", ".join(_fmt(v) for v in out["hopf_N_c"]) or "-")
-          + f"  (searched {_fmt(out['N_c_searched'][0])} .. {_fmt(out['N_c_searched'][1])})\n")
+        w(
+            "  Hopf v_u [m/s]            "
+            + (", ".join(_fmt(v) for v in out["hopf_v_u"]) or "-")
+            + f"  (searched {_fmt(out['v_u_searched'][0])} .. {_fmt(out['v_u_searched'][1])})\n"
+        )
+        w(
+            "  Hopf N_c                  "
+            + (", ".join(_fmt(v) for v in out["hopf_N_c"]) or "-")
+            + f"  (searched {_fmt(out['N_c_searched'][0])} .. {_fmt(out['N_c_searched'][1])})\n"
+        )
     if "trajectory" in out:
         t = out["trajectory"]
-        w(f"  trajectory                {t['class']}  f = {_fmt(t['frequency_hz'])} Hz, "
-          f"amplitude x_c = {_fmt(t['amplitude_x_c'])} m, amplitude traction = "
-          f"{_fmt(t['amplitude_traction'])} N\n")
+        w(
+            f"  trajectory                {t['class']}  f = {_fmt(t['frequency_hz'])} Hz, "
+            f"amplitude x_c = {_fmt(t['amplitude_x_c'])} m, amplitude traction = "
+            f"{_fmt(t['amplitude_traction'])} N\n"
+        )
     if out.get("note"):
         w(f"  note: {out['note']}\n")
 
@@ -219,8 +278,9 @@ def main(argv: list[str] | None = None) -> int:
         cj = model.coefficients_koff0(d)
         cf = model.coefficients_koff0_closed_form(d)
         out["coefficients_cubic"] = {k: float(v) for k, v in zip(("A'", "B'", "C'"), cj)}
-        out["coefficients_cubic_closed_form"] = {k: float(v) for k, v in
-                                                 zip(("A'", "B'", "C'"), cf)}
+        out["coefficients_cubic_closed_form"] = {
+            k: float(v) for k, v in zip(("A'", "B'", "C'"), cf)
+        }
     if args.boundaries:
         out["boundaries"] = model.boundaries(p, args.v_u_max)
     if args.integrate:
@@ -228,8 +288,9 @@ def main(argv: list[str] | None = None) -> int:
 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            out["trajectory"] = dynamics.classify(p, law=args.force_velocity,
-                                                  method=args.method).to_json()
+            out["trajectory"] = dynamics.classify(
+                p, law=args.force_velocity, method=args.method
+            ).to_json()
     out = _clean(out)
     if args.json:
         json.dump(out, sys.stdout, indent=2)

@@ -13,8 +13,14 @@ import numpy as np
 
 from mc_ros.core import model
 
-__all__ = ["pyplot", "save", "draw_phases", "draw_hopf_line", "draw_phase_boundaries",
-           "draw_population_boundaries"]
+__all__ = [
+    "pyplot",
+    "save",
+    "draw_phases",
+    "draw_hopf_line",
+    "draw_phase_boundaries",
+    "draw_population_boundaries",
+]
 
 
 def pyplot():
@@ -37,8 +43,9 @@ def save(fig, path: Path, dpi: int) -> Path:
     return path
 
 
-def draw_phases(ax, x: np.ndarray, y: np.ndarray, phase: np.ndarray,
-                legend_title: str | None = None) -> None:
+def draw_phases(
+    ax, x: np.ndarray, y: np.ndarray, phase: np.ndarray, legend_title: str | None = None
+) -> None:
     """The phase codes ``phase`` (rows along ``y``, columns along ``x``) in the phase colours,
     with their legend in the upper right corner."""
     from matplotlib.colors import ListedColormap
@@ -46,9 +53,14 @@ def draw_phases(ax, x: np.ndarray, y: np.ndarray, phase: np.ndarray,
 
     cmap = ListedColormap(list(model.PHASES.values()))
     ax.pcolormesh(x, y, phase, cmap=cmap, vmin=-0.5, vmax=3.5, shading="nearest")
-    ax.legend(handles=[Patch(color=c, label=k) for k, c in model.PHASES.items()],
-              loc="upper right", fontsize=7, framealpha=0.8, title=legend_title,
-              title_fontsize=7)
+    ax.legend(
+        handles=[Patch(color=c, label=k) for k, c in model.PHASES.items()],
+        loc="upper right",
+        fontsize=7,
+        framealpha=0.8,
+        title=legend_title,
+        title_fontsize=7,
+    )
 
 
 def draw_hopf_line(ax, x: np.ndarray, y: np.ndarray, hopf_function: np.ndarray) -> None:
@@ -68,8 +80,15 @@ def draw_phase_boundaries(ax, x: np.ndarray, y: np.ndarray, data: dict) -> None:
         spiral = np.isin(data["phase"], (1, 2)).astype(float)
         ax.contour(x, y, spiral, levels=[0.5], colors="w", linewidths=0.8, linestyles="--")
         # saddle node: below it no fixed point exists (the paper's dashed line inside U)
-        ax.contour(x, y, data["fixed_point_exists"].astype(float), levels=[0.5], colors="k",
-                   linewidths=1, linestyles=":")
+        ax.contour(
+            x,
+            y,
+            data["fixed_point_exists"].astype(float),
+            levels=[0.5],
+            colors="k",
+            linewidths=1,
+            linestyles=":",
+        )
 
 
 def draw_population_boundaries(ax, x: np.ndarray, y: np.ndarray, codes: np.ndarray) -> None:
@@ -80,15 +99,24 @@ def draw_population_boundaries(ax, x: np.ndarray, y: np.ndarray, codes: np.ndarr
 
     c = np.asarray(codes, dtype=float)
     with np.errstate(invalid="ignore"):
-        for field, style in (((c >= 2) & (c <= 3), "--"), (np.isin(c, (1, 2)), ":"),
-                             (c >= 4, "-.")):
+        for field, style in (
+            ((c >= 2) & (c <= 3), "--"),
+            (np.isin(c, (1, 2)), ":"),
+            (c >= 4, "-."),
+        ):
             f = field.astype(float)
             if 0 < f.mean() < 1:
                 ax.contour(x, y, f, levels=[0.5], colors="m", linewidths=1.2, linestyles=style)
     leg = ax.get_legend()
     if leg is not None:
         ax.add_artist(leg)  # keep the phase legend beside the new one
-    ax.legend(handles=[Line2D([], [], color="m", ls="--", label="population: unstable"),
-                       Line2D([], [], color="m", ls=":", label="population: spiral"),
-                       Line2D([], [], color="m", ls="-.", label="population: no steady state")],
-              loc="lower right", fontsize=6, framealpha=0.8)
+    ax.legend(
+        handles=[
+            Line2D([], [], color="m", ls="--", label="population: unstable"),
+            Line2D([], [], color="m", ls=":", label="population: spiral"),
+            Line2D([], [], color="m", ls="-.", label="population: no steady state"),
+        ],
+        loc="lower right",
+        fontsize=6,
+        framealpha=0.8,
+    )

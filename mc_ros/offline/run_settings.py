@@ -31,16 +31,24 @@ class RunSettings:
     options: dict[str, Any] = field(default_factory=dict)
 
 
-def run_settings(extra: Mapping[str, Any], *, models: Sequence[str], model: str | None = None,
-                 seed: int | None = None, sample_period: float | None = None,
-                 max_step: float | None = None, law: str | None = None) -> RunSettings:
+def run_settings(
+    extra: Mapping[str, Any],
+    *,
+    models: Sequence[str],
+    model: str | None = None,
+    seed: int | None = None,
+    sample_period: float | None = None,
+    max_step: float | None = None,
+    law: str | None = None,
+) -> RunSettings:
     """The run's settings: command-line values (None: not given) before the parameter file's
     ``extra`` keys before the defaults. ``models``: the models the caller can run. Raises
     :class:`ParameterError` naming a model the caller cannot run."""
     name = model or str(extra.get("model", "stochastic"))
     if name not in models:
-        raise ParameterError(f"model {name!r} from the parameter file: expected "
-                             + " or ".join(models))
+        raise ParameterError(
+            f"model {name!r} from the parameter file: expected " + " or ".join(models)
+        )
     if sample_period is not None:
         sp = float(sample_period)
     elif "sample_period" in extra:
@@ -54,20 +62,32 @@ def run_settings(extra: Mapping[str, Any], *, models: Sequence[str], model: str 
         options["max_step"] = max_step
     elif name == "meanfield":
         options["law"] = law or str(extra.get("force_velocity", "linear"))
-    return RunSettings(name, seed if seed is not None else int(extra.get("seed", 0)), sp,
-                       options)
+    return RunSettings(name, seed if seed is not None else int(extra.get("seed", 0)), sp, options)
 
 
 def add_run_options(ap: argparse.ArgumentParser) -> None:
     """``--sample-period``, ``--max-step`` and ``--law``: the simulator options that
     :func:`run_settings` takes (the same for ``mc_simulate`` and ``mc_sweep``)."""
-    ap.add_argument("--sample-period", type=positive("sample period"), default=None,
-                    metavar="S", help=f"time between samples [s] (default: the parameter "
-                                      f"file's, else {DEFAULT_SAMPLE_PERIOD}, i.e. 200 Hz)")
-    ap.add_argument("--max-step", type=positive("max step"), default=DEFAULT_MAX_STEP,
-                    metavar="S", help="stochastic accuracy setting: longest time the rates are "
-                                      f"held constant [s] (default {DEFAULT_MAX_STEP:g})")
-    ap.add_argument("--law", choices=("linear", "piecewise"), default=None,
-                    help="mean-field force-velocity law (default: the parameter file's "
-                         "force_velocity, else linear, Appendix A)")
-
+    ap.add_argument(
+        "--sample-period",
+        type=positive("sample period"),
+        default=None,
+        metavar="S",
+        help=f"time between samples [s] (default: the parameter "
+        f"file's, else {DEFAULT_SAMPLE_PERIOD}, i.e. 200 Hz)",
+    )
+    ap.add_argument(
+        "--max-step",
+        type=positive("max step"),
+        default=DEFAULT_MAX_STEP,
+        metavar="S",
+        help="stochastic accuracy setting: longest time the rates are "
+        f"held constant [s] (default {DEFAULT_MAX_STEP:g})",
+    )
+    ap.add_argument(
+        "--law",
+        choices=("linear", "piecewise"),
+        default=None,
+        help="mean-field force-velocity law (default: the parameter file's "
+        "force_velocity, else linear, Appendix A)",
+    )

@@ -21,8 +21,9 @@ __all__ = ["Schedule", "normalize_schedule", "parse_schedule_text", "run_schedul
 Schedule = list[tuple[float, dict[str, Any]]]
 
 
-def normalize_schedule(schedule: Iterable[tuple[float, Mapping[str, Any]]] | None,
-                       duration: float) -> Schedule:
+def normalize_schedule(
+    schedule: Iterable[tuple[float, Mapping[str, Any]]] | None, duration: float
+) -> Schedule:
     """Sorted ``[(t_s, {name: value})]``; refuses negative times and times past ``duration``."""
     out: Schedule = []
     for item in schedule or ():
@@ -31,7 +32,8 @@ def normalize_schedule(schedule: Iterable[tuple[float, Mapping[str, Any]]] | Non
             t = float(t)
         except (TypeError, ValueError):
             raise ParameterError(
-                f"schedule entry {item!r}: expected (t_s, {{name: value}})") from None
+                f"schedule entry {item!r}: expected (t_s, {{name: value}})"
+            ) from None
         if not (math.isfinite(t) and 0 <= t <= duration):
             raise ParameterError(f"schedule time {t!r} s outside [0, {duration:g}] s")
         if not isinstance(changes, Mapping) or not changes:
@@ -61,19 +63,24 @@ def parse_schedule_text(items: Sequence[str]) -> Schedule:
                 changes[name] = float(value)
             except ValueError:
                 raise ParameterError(
-                    f"schedule entry {item!r}: {value!r} is not a number") from None
+                    f"schedule entry {item!r}: {value!r} is not a number"
+                ) from None
         try:
             out.append((float(t), changes))
         except ValueError:
-            raise ParameterError(
-                f"schedule entry {item!r}: time {t!r} is not a number") from None
+            raise ParameterError(f"schedule entry {item!r}: time {t!r} is not a number") from None
     return out
 
 
-def run_schedule(simulator: Any, schedule: Schedule, n_samples: int, *, chunk: int,
-                 on_samples: Callable[[Any], None],
-                 on_change: Callable[[int, dict[str, Any], list[str]], None] | None = None,
-                 ) -> Params:
+def run_schedule(
+    simulator: Any,
+    schedule: Schedule,
+    n_samples: int,
+    *,
+    chunk: int,
+    on_samples: Callable[[Any], None],
+    on_change: Callable[[int, dict[str, Any], list[str]], None] | None = None,
+) -> Params:
     """Advance ``simulator`` by ``n_samples`` grid samples through ``schedule``.
 
     Samples come in calls of at most ``chunk`` samples, each handed to ``on_samples``. At each
@@ -84,7 +91,8 @@ def run_schedule(simulator: Any, schedule: Schedule, n_samples: int, *, chunk: i
     dt = float(simulator.sample_period)
     current: Params = simulator.params
     stops: list[tuple[int, dict[str, Any] | None]] = [
-        (int(round(t / dt)), ch) for t, ch in schedule]
+        (int(round(t / dt)), ch) for t, ch in schedule
+    ]
     stops.append((n_samples, None))
     done = 0
     for k_stop, changes in stops:
@@ -96,8 +104,11 @@ def run_schedule(simulator: Any, schedule: Schedule, n_samples: int, *, chunk: i
             on_samples(samples)
         if changes is None:
             break
-        model = {n: v if PARAM_SPECS[n].boolean else float(v)
-                 for n, v in changes.items() if n in PARAM_SPECS}
+        model = {
+            n: v if PARAM_SPECS[n].boolean else float(v)
+            for n, v in changes.items()
+            if n in PARAM_SPECS
+        }
         events: list[str] = []
         if model:
             current = current.replace(**model)

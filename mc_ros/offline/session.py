@@ -36,14 +36,24 @@ from pathlib import Path
 from typing import Any
 
 from mc_ros.bag.parameter_events import (
-    PARAMETER_EVENT_TYPE, PARAMETER_EVENTS_TOPIC, event_value, parameter_event_cdr,
+    PARAMETER_EVENT_TYPE,
+    PARAMETER_EVENTS_TOPIC,
+    event_value,
+    parameter_event_cdr,
 )
 from mc_ros.bag.streams import NODE_NAME
 from mc_ros.core.params import ParameterError, Params
 from mc_ros.offline.schedule import normalize_schedule, run_schedule
 
-__all__ = ["record_session", "SessionResult", "parameter_event_cdr", "normalize_schedule",
-           "PARAMETER_EVENTS_TOPIC", "PARAMETER_EVENT_TYPE", "NODE_NAME"]
+__all__ = [
+    "record_session",
+    "SessionResult",
+    "parameter_event_cdr",
+    "normalize_schedule",
+    "PARAMETER_EVENTS_TOPIC",
+    "PARAMETER_EVENT_TYPE",
+    "NODE_NAME",
+]
 
 #: simulated seconds per simulator call (bounds memory for long sessions)
 _CHUNK_S = 20.0
@@ -63,12 +73,24 @@ class SessionResult:
     params_final: Params | None = None
 
 
-def record_session(path: str | Path, params: Params, schedule=None, *, duration: float,
-                   model: str = "meanfield", seed: int = 0, sample_period: float = 0.005,
-                   namespace: str = "/", frame_id: str = "substrate", t0_ns: int = 0,
-                   compression: str = "zstd", simulator: Any = None,
-                   simulator_options: Mapping[str, Any] | None = None,
-                   settings: Mapping[str, Any] | None = None, progress=None) -> SessionResult:
+def record_session(
+    path: str | Path,
+    params: Params,
+    schedule=None,
+    *,
+    duration: float,
+    model: str = "meanfield",
+    seed: int = 0,
+    sample_period: float = 0.005,
+    namespace: str = "/",
+    frame_id: str = "substrate",
+    t0_ns: int = 0,
+    compression: str = "zstd",
+    simulator: Any = None,
+    simulator_options: Mapping[str, Any] | None = None,
+    settings: Mapping[str, Any] | None = None,
+    progress=None,
+) -> SessionResult:
     """Simulate ``duration`` s through ``schedule`` and write the bag at ``path`` (new dir).
 
     ``simulator``: an already built simulator (its ``params`` must equal ``params``);
@@ -87,21 +109,38 @@ def record_session(path: str | Path, params: Params, schedule=None, *, duration:
     if simulator is None:
         from mc_ros.sim import make_simulator
 
-        simulator = make_simulator(model, params, seed=seed, sample_period=sample_period,
-                                   **dict(simulator_options or {}))
+        simulator = make_simulator(
+            model, params, seed=seed, sample_period=sample_period, **dict(simulator_options or {})
+        )
     model = simulator.model
     dt = float(simulator.sample_period)
-    node_settings = {"model": model, "seed": int(simulator.seed), "publish_rate": 1.0 / dt,
-                     "real_time_factor": 1.0, "frame_id": frame_id, "record": True,
-                     "record_dir": ""}
+    node_settings = {
+        "model": model,
+        "seed": int(simulator.seed),
+        "publish_rate": 1.0 / dt,
+        "real_time_factor": 1.0,
+        "frame_id": frame_id,
+        "record": True,
+        "record_dir": "",
+    }
     node_settings.update(dict(settings or {}))
-    rec = SessionRecorder(path, params, publish_rate=1.0 / dt, model=model,
-                          seed=node_settings["seed"], namespace=namespace, t0_ns=t0_ns,
-                          frame_id=frame_id, settings=node_settings,
-                          simulated_time_s=float(simulator.t),
-                          metadata={"writer": "mc_ros.session"}, compression=compression)
-    result = SessionResult(path=rec.path, mcap_path=rec.mcap_path, messages=0, samples=0,
-                           duration_s=duration)
+    rec = SessionRecorder(
+        path,
+        params,
+        publish_rate=1.0 / dt,
+        model=model,
+        seed=node_settings["seed"],
+        namespace=namespace,
+        t0_ns=t0_ns,
+        frame_id=frame_id,
+        settings=node_settings,
+        simulated_time_s=float(simulator.t),
+        metadata={"writer": "mc_ros.session"},
+        compression=compression,
+    )
+    result = SessionResult(
+        path=rec.path, mcap_path=rec.mcap_path, messages=0, samples=0, duration_s=duration
+    )
 
     def on_samples(samples) -> None:
         rec.write_samples(samples)
@@ -116,8 +155,13 @@ def record_session(path: str | Path, params: Params, schedule=None, *, duration:
         result.changes.append((k * dt, dict(changes)))
 
     with rec:
-        result.params_final = run_schedule(simulator, sched, int(round(duration / dt)),
-                                           chunk=max(1, int(_CHUNK_S / dt)),
-                                           on_samples=on_samples, on_change=on_change)
+        result.params_final = run_schedule(
+            simulator,
+            sched,
+            int(round(duration / dt)),
+            chunk=max(1, int(_CHUNK_S / dt)),
+            on_samples=on_samples,
+            on_change=on_change,
+        )
     result.messages = rec.message_count
     return result

@@ -25,8 +25,14 @@ from rclpy.serialization import serialize_message
 
 from mc_ros.core.params import PARAM_SPECS, Params
 
-__all__ = ["DIAGNOSTICS_PERIOD", "Period", "jitter_percentiles", "degenerate", "status",
-           "DiagnosticsMixin"]
+__all__ = [
+    "DIAGNOSTICS_PERIOD",
+    "Period",
+    "jitter_percentiles",
+    "degenerate",
+    "status",
+    "DiagnosticsMixin",
+]
 
 DIAGNOSTICS_PERIOD = 1.0  # [s]
 
@@ -87,17 +93,23 @@ def degenerate(p: Params) -> str:
 
 
 def _behind(p: Period) -> str:
-    text = (f"cannot keep up: achieved real_time_factor {p.achieved or '?'} of "
-            f"{p.factor:g} requested, {p.new_overruns} overruns in the last "
-            f"{DIAGNOSTICS_PERIOD:g} s, {p.resyncs} resyncs")
+    text = (
+        f"cannot keep up: achieved real_time_factor {p.achieved or '?'} of "
+        f"{p.factor:g} requested, {p.new_overruns} overruns in the last "
+        f"{DIAGNOSTICS_PERIOD:g} s, {p.resyncs} resyncs"
+    )
     if p.new_budget_exceeded:
-        text += (f"; {p.new_budget_exceeded} ticks used their whole "
-                 f"{p.tick_budget_s * 1e3:.3g} ms compute budget (the simulation "
-                 "itself is slower than requested: very fast rates or a stiff "
-                 "parameter set)")
+        text += (
+            f"; {p.new_budget_exceeded} ticks used their whole "
+            f"{p.tick_budget_s * 1e3:.3g} ms compute budget (the simulation "
+            "itself is slower than requested: very fast rates or a stiff "
+            "parameter set)"
+        )
     if p.new_output_capped:
-        text += (f"; {p.new_output_capped} ticks put out only {p.max_output} samples "
-                 "(their publishing budget)")
+        text += (
+            f"; {p.new_output_capped} ticks put out only {p.max_output} samples "
+            "(their publishing budget)"
+        )
     return text
 
 
@@ -109,14 +121,25 @@ def _rules(p: Period) -> list[tuple[str, str, bool]]:
         out.append(("warn", _behind(p), True))
     if p.new_nonfinite:
         counts = ", ".join(f"{k} {v}" for k, v in sorted(p.new_nonfinite.items()))
-        out.append(("warn", f"non-finite values replaced by 0 in the last "
-                            f"{DIAGNOSTICS_PERIOD:g} s: {counts}", True))
+        out.append(
+            (
+                "warn",
+                f"non-finite values replaced by 0 in the last {DIAGNOSTICS_PERIOD:g} s: {counts}",
+                True,
+            )
+        )
     if p.degenerate:
         out.append(("warn", f"degenerate parameters: {p.degenerate}", False))
     if p.duplicates:
-        out.append(("warn", f"{p.duplicates + 1} nodes named {p.node} on the graph: their "
-                            "streams mix on the same topics (give each its own namespace, "
-                            "-r __ns:=/fa2)", False))
+        out.append(
+            (
+                "warn",
+                f"{p.duplicates + 1} nodes named {p.node} on the graph: their "
+                "streams mix on the same topics (give each its own namespace, "
+                "-r __ns:=/fa2)",
+                False,
+            )
+        )
     if p.regime == "runaway":
         out.append(("warn", "runaway regime (clutches slipping)", False))
     if p.simulation_error:
@@ -141,8 +164,11 @@ def status(p: Period) -> tuple[str, str, str | None]:
     return level, "; ".join(texts), "; ".join(logged) or None
 
 
-_DIAG_LEVEL = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN,
-               "error": DiagnosticStatus.ERROR}
+_DIAG_LEVEL = {
+    "ok": DiagnosticStatus.OK,
+    "warn": DiagnosticStatus.WARN,
+    "error": DiagnosticStatus.ERROR,
+}
 
 
 class DiagnosticsMixin:
@@ -174,10 +200,12 @@ class DiagnosticsMixin:
             "regime": str(self._sim.regime),
             "non_finite_replaced": str(self._encoder.nonfinite_total),
             "budget_exceeded": str(self._sim.budget_exceeded),
-            "non_finite_signals": ", ".join(f"{k}={v}" for k, v in
-                                            sorted(self._encoder.nonfinite.items())),
-            "degenerate_parameters": "; ".join(filter(None, (degenerate(self._params),
-                                                             self._analysis_error))),
+            "non_finite_signals": ", ".join(
+                f"{k}={v}" for k, v in sorted(self._encoder.nonfinite.items())
+            ),
+            "degenerate_parameters": "; ".join(
+                filter(None, (degenerate(self._params), self._analysis_error))
+            ),
             "duplicate_nodes": str(self._duplicates),
             "simulation_error": self._simulation_error,
             "output_capped": str(self._output.capped),
@@ -194,10 +222,12 @@ class DiagnosticsMixin:
         if dup > self._duplicates:
             self.get_logger().warning(
                 f"{dup + 1} nodes named {self.get_fully_qualified_name()} on the graph: their "
-                "streams mix on the same topics; give each its own namespace (-r __ns:=/fa2)")
+                "streams mix on the same topics; give each its own namespace (-r __ns:=/fa2)"
+            )
         elif dup < self._duplicates and dup == 0:
-            self.get_logger().info(f"no other node named {self.get_fully_qualified_name()} "
-                                   "on the graph any more")
+            self.get_logger().info(
+                f"no other node named {self.get_fully_qualified_name()} on the graph any more"
+            )
         self._duplicates = dup
 
     def _new_nonfinite(self) -> dict[str, int]:
@@ -211,27 +241,44 @@ class DiagnosticsMixin:
         values = self.diagnostics_values()
         overruns, budget = self._pacer.overruns, self._sim.budget_exceeded
         capped = self._output.capped
-        level, message, warning = status(Period(
-            paused=self._paused, factor=self._factor, achieved=values["achieved_real_time_factor"],
-            new_overruns=overruns - self._last_overruns, resyncs=self._pacer.resyncs,
-            new_budget_exceeded=budget - self._last_budget_exceeded,
-            tick_budget_s=self._tick_budget, regime=values["regime"],
-            recording_error=self._recording_error, new_nonfinite=self._new_nonfinite(),
-            degenerate=values["degenerate_parameters"], duplicates=self._duplicates,
-            node=self.get_fully_qualified_name(), simulation_error=self._simulation_error,
-            new_output_capped=capped - self._last_capped, max_output=self._output.max_samples))
+        level, message, warning = status(
+            Period(
+                paused=self._paused,
+                factor=self._factor,
+                achieved=values["achieved_real_time_factor"],
+                new_overruns=overruns - self._last_overruns,
+                resyncs=self._pacer.resyncs,
+                new_budget_exceeded=budget - self._last_budget_exceeded,
+                tick_budget_s=self._tick_budget,
+                regime=values["regime"],
+                recording_error=self._recording_error,
+                new_nonfinite=self._new_nonfinite(),
+                degenerate=values["degenerate_parameters"],
+                duplicates=self._duplicates,
+                node=self.get_fully_qualified_name(),
+                simulation_error=self._simulation_error,
+                new_output_capped=capped - self._last_capped,
+                max_output=self._output.max_samples,
+            )
+        )
         self._last_overruns, self._last_budget_exceeded = overruns, budget
         self._last_capped = capped
         if warning:
             self.get_logger().warning(warning)
         entry = DiagnosticStatus(
-            level=_DIAG_LEVEL[level], name=f"{self.get_name()}: simulation", message=message,
+            level=_DIAG_LEVEL[level],
+            name=f"{self.get_name()}: simulation",
+            message=message,
             hardware_id=self.get_fully_qualified_name(),
-            values=[KeyValue(key=k, value=v) for k, v in values.items()])
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
         msg = DiagnosticArray(status=[entry])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(msg)
         if self._recorder is not None:
-            self._recording(self._recorder.write, "/diagnostics", bytes(serialize_message(msg)),
-                            self._encoder.stamp(self._k) if self._k else self._t0)
-
+            self._recording(
+                self._recorder.write,
+                "/diagnostics",
+                bytes(serialize_message(msg)),
+                self._encoder.stamp(self._k) if self._k else self._t0,
+            )

@@ -34,8 +34,15 @@ from typing import Any
 
 from mc_ros.util.errors import McRosError
 
-__all__ = ["STOP_SIGNALS", "StopRequest", "RosProcess", "RosInitError", "check_ros_arguments",
-           "ros_process", "shutdown"]
+__all__ = [
+    "STOP_SIGNALS",
+    "StopRequest",
+    "RosProcess",
+    "RosInitError",
+    "check_ros_arguments",
+    "ros_process",
+    "shutdown",
+]
 
 #: The signals that stop a process cleanly (Ctrl-C, ``kill``, ``ros2 launch`` shutdown).
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)

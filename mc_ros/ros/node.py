@@ -31,9 +31,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import (
-    DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
-)
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
@@ -47,7 +45,11 @@ from mc_ros.ros.budget import PublishBudget
 from mc_ros.ros.diagnostics import DiagnosticsMixin
 from mc_ros.ros.lifecycle import RosInitError, ros_process
 from mc_ros.ros.parameters import (  # noqa: F401 - DEFAULT_STOCHASTIC_PRESET, MODELS: 0.2 names
-    DEFAULT_STOCHASTIC_PRESET, DEFAULT_TICK_RATE, MODELS, ParametersMixin, PendingChanges,
+    DEFAULT_STOCHASTIC_PRESET,
+    DEFAULT_TICK_RATE,
+    MODELS,
+    ParametersMixin,
+    PendingChanges,
 )
 from mc_ros.ros.recording import RecordingMixin
 from mc_ros.sim import make_simulator
@@ -87,8 +89,9 @@ class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
         self._halted = False  # the simulator failed with nothing to revert
         self._sim = make_simulator(model, self._params, seed=self._seed, sample_period=self._dt)
         try:  # compile the numba kernels before the clock starts (a throwaway copy)
-            make_simulator(model, self._params, seed=self._seed,
-                           sample_period=self._dt).advance_samples(1, budget_s=WARM_UP_BUDGET)
+            make_simulator(
+                model, self._params, seed=self._seed, sample_period=self._dt
+            ).advance_samples(1, budget_s=WARM_UP_BUDGET)
         except Exception as exc:  # noqa: BLE001
             self.get_logger().warning(f"kernel warm-up failed: {exc}")
         self._prediction = self._predict(self._params)
@@ -96,19 +99,23 @@ class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
         self._population.submit(self._params)
 
         # ---- publishers ----------------------------------------------------------------------
-        self._stream_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST,
-                                      depth=stream_qos_depth(self._rate),
-                                      reliability=ReliabilityPolicy.RELIABLE,
-                                      durability=DurabilityPolicy.VOLATILE)
+        self._stream_qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=stream_qos_depth(self._rate),
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.VOLATILE,
+        )
         # Only the traction publisher keeps rclpy's default QoS-event handlers (incompatible-QoS
         # warnings): each handler is a waitable the executor rebuilds into its wait set every
         # spin, and the six streams share one QoS, so one warning source suffices.
         quiet = PublisherEventCallbacks(use_default_callbacks=False)
-        self._pubs = {name: self.create_publisher(Float64, name, self._stream_qos,
-                                                  event_callbacks=quiet)
-                      for name in FLOAT64_TOPICS}
-        self._pubs[TRACTION_TOPIC] = self.create_publisher(WrenchStamped, TRACTION_TOPIC,
-                                                           self._stream_qos)
+        self._pubs = {
+            name: self.create_publisher(Float64, name, self._stream_qos, event_callbacks=quiet)
+            for name in FLOAT64_TOPICS
+        }
+        self._pubs[TRACTION_TOPIC] = self.create_publisher(
+            WrenchStamped, TRACTION_TOPIC, self._stream_qos
+        )
         self._diag_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", self._diag_qos)
         self._clock_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -139,21 +146,24 @@ class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
         # t0 and the pacing start at the first tick (after a recording has been opened), so
         # start-up work is not counted as lag
         self._t0 = self.get_clock().now().nanoseconds
-        self._encoder = StreamEncoder(self._rate, self._t0,
-                                      str(self.get_parameter("frame_id").value))
+        self._encoder = StreamEncoder(
+            self._rate, self._t0, str(self.get_parameter("frame_id").value)
+        )
         self._pacer = Pacer(self._rate, self._factor)
         self._started = False
         self._last_tick: float | None = None
         if self._factor != 1.0:
             self._ensure_clock_pub()
         self._timer = self.create_timer(self._tick_period, self._tick, clock=steady)
-        self._diag_timer = self.create_timer(diagnostics.DIAGNOSTICS_PERIOD,
-                                             self._publish_diagnostics, clock=steady)
+        self._diag_timer = self.create_timer(
+            diagnostics.DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=steady
+        )
         self.get_logger().info(
             f"{model} model at {self._rate:g} Hz, real_time_factor {self._factor:g}, "
             f"seed {self._seed}; predicted phase {self._prediction[0]}"
             + (f" ({self._prediction[1]:.3g} Hz)" if self._prediction[1] else "")
-            + f"; topics under {self.get_namespace()}")
+            + f"; topics under {self.get_namespace()}"
+        )
 
     # =========================================================================================
     # tick
@@ -215,8 +225,10 @@ class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
         self._population.submit(new)
         k = self._k + 1
         txt = ", ".join(f"{n} = {getattr(new, n):g} {PARAM_SPECS[n].unit}" for n in names)
-        self.get_logger().info(f"applied {txt} from sample k = {k} (t = {k * self._dt:.3f} s); "
-                               f"predicted phase {self._prediction[0]}")
+        self.get_logger().info(
+            f"applied {txt} from sample k = {k} (t = {k * self._dt:.3f} s); "
+            f"predicted phase {self._prediction[0]}"
+        )
         for ev in events:
             self.get_logger().info(f"simulator: {ev}")
         bad = diagnostics.degenerate(new)
@@ -235,8 +247,9 @@ class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
             self._simulation_error = f"{error} (with {txt}; reverted)"
             self.set_parameters(parameters.as_parameters(old, names))
         else:
-            self._simulation_error = (f"{error}; the stream stopped (change a parameter or "
-                                      "call ~/reset)")
+            self._simulation_error = (
+                f"{error}; the stream stopped (change a parameter or call ~/reset)"
+            )
             self._halted = True
         self.get_logger().error(f"simulation failed: {self._simulation_error}")
 
@@ -307,8 +320,10 @@ class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
         if self._recorder is not None:  # the analysis cuts the recording here
             self._recording(self._recorder.reset, k, self._seed)
         response.success = True
-        response.message = (f"reset with seed {self._seed}: simulated time restarts at 0 from "
-                            f"sample k = {k} (stamps continue)")
+        response.message = (
+            f"reset with seed {self._seed}: simulated time restarts at 0 from "
+            f"sample k = {k} (stamps continue)"
+        )
         self.get_logger().info(response.message)
         return response
 
@@ -347,7 +362,7 @@ record, record_dir and the model parameters {names}. See docs/node.md.
 
 def main(args: list[str] | None = None) -> int:
     argv = sys.argv if args is None else list(args)
-    user = argv[1:argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
+    user = argv[1 : argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
     if "-h" in user or "--help" in user:
         print(_HELP.format(names=", ".join(PARAM_SPECS)))
         return 0

@@ -28,7 +28,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from rcl_interfaces.msg import (
-    FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult,
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
 )
 from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.parameter import Parameter
@@ -36,10 +40,26 @@ from rclpy.parameter import Parameter
 from mc_ros.bag.parameter_events import type_name
 from mc_ros.core.params import PARAM_SPECS, ParameterError, Params, load_params
 
-__all__ = ["MAX_COUNT", "MAX_TICK_RATE", "MODELS", "DEFAULT_TICK_RATE",
-           "DEFAULT_STOCHASTIC_PRESET", "model_defaults", "as_parameters", "settings_spec", "model_entries", "descriptor",
-           "double_from_integer", "coerce_int_overrides", "DOUBLE_SETTINGS", "PendingChanges",
-           "control_character", "in_range", "UnknownParameterError", "ParametersMixin"]
+__all__ = [
+    "MAX_COUNT",
+    "MAX_TICK_RATE",
+    "MODELS",
+    "DEFAULT_TICK_RATE",
+    "DEFAULT_STOCHASTIC_PRESET",
+    "model_defaults",
+    "as_parameters",
+    "settings_spec",
+    "model_entries",
+    "descriptor",
+    "double_from_integer",
+    "coerce_int_overrides",
+    "DOUBLE_SETTINGS",
+    "PendingChanges",
+    "control_character",
+    "in_range",
+    "UnknownParameterError",
+    "ParametersMixin",
+]
 
 #: Highest tick rate [Hz]: samples are published in batches, never with a timer per sample.
 MAX_TICK_RATE = 100.0
@@ -52,8 +72,15 @@ DEFAULT_TICK_RATE = {"stochastic": MAX_TICK_RATE, "meanfield": 25.0}
 #: exits (status 2): it never falls back to another default. The mean-field model defaults to
 #: Params() (the paper's Table 1 and Fig. 3a point).
 DEFAULT_STOCHASTIC_PRESET = "stochastic_cycles"
-_SETTINGS = ("seed", "publish_rate", "tick_rate", "real_time_factor", "frame_id", "record",
-             "record_dir")
+_SETTINGS = (
+    "seed",
+    "publish_rate",
+    "tick_rate",
+    "real_time_factor",
+    "frame_id",
+    "record",
+    "record_dir",
+)
 #: Node-level cap on N_m and N_c (the kernel's cost grows with them; beyond this a real-time
 #: node makes no sense).
 MAX_COUNT = 100_000
@@ -65,33 +92,59 @@ _FLOAT_MAX = sys.float_info.max
 def settings_spec() -> dict[str, dict[str, Any]]:
     """Non-model parameters: type, default, description, range, read_only."""
     return {
-        "model": dict(type=ParameterType.PARAMETER_STRING, default="stochastic",
-                      description="simulator: 'stochastic' (per-molecule Monte Carlo) or "
-                                  "'meanfield' (ODE of Appendix A)",
-                      constraints="one of: stochastic, meanfield", read_only=True),
-        "seed": dict(type=ParameterType.PARAMETER_INTEGER, default=0,
-                     description="random seed of the stochastic kernel [1]; used at start and "
-                                 "by ~/reset", int_range=(0, 2**32 - 1)),
-        "publish_rate": dict(type=ParameterType.PARAMETER_DOUBLE, default=200.0,
-                             description="samples per second of simulated time [Hz]; sample "
-                                         "period = 1 / publish_rate",
-                             fp_range=(1.0, 10000.0), read_only=True),
-        "tick_rate": dict(type=ParameterType.PARAMETER_DOUBLE, default=MAX_TICK_RATE,
-                          description="publishing ticks per second of wall time [Hz]; each "
-                                      "tick publishes the samples due as one batch",
-                          fp_range=(1.0, MAX_TICK_RATE), read_only=True),
-        "real_time_factor": dict(type=ParameterType.PARAMETER_DOUBLE, default=1.0,
-                                 description="simulated seconds per wall second [1] "
-                                             "(> 1: faster than real time)",
-                                 fp_range=(0.001, 1000.0)),
-        "frame_id": dict(type=ParameterType.PARAMETER_STRING, default="substrate",
-                         description="header.frame_id of traction"),
-        "record": dict(type=ParameterType.PARAMETER_BOOL, default=False,
-                       description="record a rosbag2/MCAP bag of every published topic "
-                                   "(true: start a new bag, false: finish it)"),
-        "record_dir": dict(type=ParameterType.PARAMETER_STRING, default="",
-                           description="directory for new bags ('' = current directory); "
-                                       "used when a recording starts"),
+        "model": dict(
+            type=ParameterType.PARAMETER_STRING,
+            default="stochastic",
+            description="simulator: 'stochastic' (per-molecule Monte Carlo) or "
+            "'meanfield' (ODE of Appendix A)",
+            constraints="one of: stochastic, meanfield",
+            read_only=True,
+        ),
+        "seed": dict(
+            type=ParameterType.PARAMETER_INTEGER,
+            default=0,
+            description="random seed of the stochastic kernel [1]; used at start and by ~/reset",
+            int_range=(0, 2**32 - 1),
+        ),
+        "publish_rate": dict(
+            type=ParameterType.PARAMETER_DOUBLE,
+            default=200.0,
+            description="samples per second of simulated time [Hz]; sample "
+            "period = 1 / publish_rate",
+            fp_range=(1.0, 10000.0),
+            read_only=True,
+        ),
+        "tick_rate": dict(
+            type=ParameterType.PARAMETER_DOUBLE,
+            default=MAX_TICK_RATE,
+            description="publishing ticks per second of wall time [Hz]; each "
+            "tick publishes the samples due as one batch",
+            fp_range=(1.0, MAX_TICK_RATE),
+            read_only=True,
+        ),
+        "real_time_factor": dict(
+            type=ParameterType.PARAMETER_DOUBLE,
+            default=1.0,
+            description="simulated seconds per wall second [1] (> 1: faster than real time)",
+            fp_range=(0.001, 1000.0),
+        ),
+        "frame_id": dict(
+            type=ParameterType.PARAMETER_STRING,
+            default="substrate",
+            description="header.frame_id of traction",
+        ),
+        "record": dict(
+            type=ParameterType.PARAMETER_BOOL,
+            default=False,
+            description="record a rosbag2/MCAP bag of every published topic "
+            "(true: start a new bag, false: finish it)",
+        ),
+        "record_dir": dict(
+            type=ParameterType.PARAMETER_STRING,
+            default="",
+            description="directory for new bags ('' = current directory); "
+            "used when a recording starts",
+        ),
     }
 
 
@@ -101,34 +154,46 @@ def model_entries(defaults: Params) -> dict[str, dict[str, Any]]:
     for name, spec in PARAM_SPECS.items():
         unit = spec.unit if spec.unit != "1" else "count"
         if spec.boolean:  # compliant_substrate
-            out[name] = dict(type=ParameterType.PARAMETER_BOOL,
-                             default=bool(getattr(defaults, name)),
-                             description=spec.description)
+            out[name] = dict(
+                type=ParameterType.PARAMETER_BOOL,
+                default=bool(getattr(defaults, name)),
+                description=spec.description,
+            )
         elif spec.count:
             lo = math.ceil(spec.minimum) if spec.min_inclusive else math.floor(spec.minimum) + 1
             hi = int(min(spec.maximum, MAX_COUNT))
-            out[name] = dict(type=ParameterType.PARAMETER_INTEGER,
-                             default=int(round(getattr(defaults, name))),
-                             description=f"{spec.description} [{unit}]", int_range=(lo, hi))
+            out[name] = dict(
+                type=ParameterType.PARAMETER_INTEGER,
+                default=int(round(getattr(defaults, name))),
+                description=f"{spec.description} [{unit}]",
+                int_range=(lo, hi),
+            )
         else:
-            out[name] = dict(type=ParameterType.PARAMETER_DOUBLE,
-                             default=float(getattr(defaults, name)),
-                             description=f"{spec.description} [{spec.unit}]",
-                             fp_range=(spec.minimum, min(spec.maximum, _FLOAT_MAX)),
-                             constraints=f"{spec.range_text()} {spec.unit}")
+            out[name] = dict(
+                type=ParameterType.PARAMETER_DOUBLE,
+                default=float(getattr(defaults, name)),
+                description=f"{spec.description} [{spec.unit}]",
+                fp_range=(spec.minimum, min(spec.maximum, _FLOAT_MAX)),
+                constraints=f"{spec.range_text()} {spec.unit}",
+            )
     return out
 
 
 def descriptor(name: str, entry: dict[str, Any]) -> tuple[ParameterDescriptor, str]:
     """The ParameterDescriptor of one entry and the "allowed: ..." text for refusals."""
     t = entry["type"]
-    d = ParameterDescriptor(name=name, type=t, description=entry["description"],
-                            read_only=bool(entry.get("read_only", False)))
+    d = ParameterDescriptor(
+        name=name,
+        type=t,
+        description=entry["description"],
+        read_only=bool(entry.get("read_only", False)),
+    )
     allowed = type_name(t)
     if "fp_range" in entry:
         lo, hi = entry["fp_range"]
-        d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi),
-                                                     step=0.0)]
+        d.floating_point_range = [
+            FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)
+        ]
         allowed += " in " + entry.get("constraints", f"[{lo:g}, {hi:g}]")
     if "int_range" in entry:
         lo, hi = entry["int_range"]
@@ -136,8 +201,9 @@ def descriptor(name: str, entry: dict[str, Any]) -> tuple[ParameterDescriptor, s
         allowed += f" in [{lo}, {hi}]"
     if "constraints" in entry and "fp_range" not in entry:
         allowed += f" ({entry['constraints']})"
-    d.additional_constraints = "allowed: " + allowed + (
-        "; read-only (set at start)" if d.read_only else "")
+    d.additional_constraints = (
+        "allowed: " + allowed + ("; read-only (set at start)" if d.read_only else "")
+    )
     return d, allowed
 
 
@@ -153,14 +219,25 @@ def model_defaults(model: str) -> Params:
         raise ParameterError(
             f"the default parameters of the stochastic model, preset "
             f"{DEFAULT_STOCHASTIC_PRESET!r}, cannot be loaded ({exc}); the installation is "
-            "incomplete (reinstall mc_ros)") from None
+            "incomplete (reinstall mc_ros)"
+        ) from None
 
 
 def as_parameters(p: Params, names: Iterable[str]) -> list[Parameter]:
     """The ROS parameters of ``names`` with their values in ``p`` (counts as integers)."""
-    return [Parameter(n, value=(int(round(getattr(p, n))) if PARAM_SPECS[n].count
-                                else bool(getattr(p, n)) if PARAM_SPECS[n].boolean
-                                else float(getattr(p, n)))) for n in names]
+    return [
+        Parameter(
+            n,
+            value=(
+                int(round(getattr(p, n)))
+                if PARAM_SPECS[n].count
+                else bool(getattr(p, n))
+                if PARAM_SPECS[n].boolean
+                else float(getattr(p, n))
+            ),
+        )
+        for n in names
+    ]
 
 
 def double_from_integer(p: Parameter, declared_type: int | None) -> Parameter:
@@ -198,8 +275,16 @@ class PendingChanges:
     recording_failed: str | None = None
 
     def __bool__(self) -> bool:
-        return any(v is not None for v in (self.params, self.real_time_factor, self.frame_id,
-                                           self.record, self.recording_failed))
+        return any(
+            v is not None
+            for v in (
+                self.params,
+                self.real_time_factor,
+                self.frame_id,
+                self.record,
+                self.recording_failed,
+            )
+        )
 
 
 def control_character(text: str) -> str | None:
@@ -222,8 +307,11 @@ class UnknownParameterError(ParameterNotDeclaredException):
 
     def __init__(self, names: list[str], known: Iterable[str]):
         shown = ", ".join(repr(n) for n in names)
-        Exception.__init__(self, f"unknown parameter {shown}: not a parameter of this node "
-                                 f"(its parameters: {', '.join(known)})")
+        Exception.__init__(
+            self,
+            f"unknown parameter {shown}: not a parameter of this node "
+            f"(its parameters: {', '.join(known)})",
+        )
 
 
 class ParametersMixin:
@@ -257,8 +345,7 @@ class ParametersMixin:
         self._dt = 1.0 / self._rate
         self._factor = float(self.get_parameter("real_time_factor").value)
         self._record_dir = str(self.get_parameter("record_dir").value)
-        self._pending = PendingChanges(record=True if self.get_parameter("record").value
-                                       else None)
+        self._pending = PendingChanges(record=True if self.get_parameter("record").value else None)
         return model
 
     def _declare(self, name: str, entry: dict) -> Any:
@@ -274,8 +361,10 @@ class ParametersMixin:
         return value
 
     def _control_reason(self, name: str, value: str) -> str:
-        return (f"{name} = {value!r} refused: control character {control_character(value)} "
-                f"(allowed: {self._allowed[name]}, printable characters only)")
+        return (
+            f"{name} = {value!r} refused: control character {control_character(value)} "
+            f"(allowed: {self._allowed[name]}, printable characters only)"
+        )
 
     def _warn_unknown_overrides(self) -> None:
         """Warn about start values (``-p``, params file) that name no parameter of the node."""
@@ -284,18 +373,23 @@ class ParametersMixin:
         if unknown:
             self.get_logger().warning(
                 f"ignoring unknown parameter(s) given at start: {', '.join(map(repr, unknown))} "
-                f"(this node's parameters: {', '.join(self._parameters)})")
+                f"(this node's parameters: {', '.join(self._parameters)})"
+            )
 
     def _check_undeclared_parameters(self, parameter_list: list[Parameter]) -> None:
         """rclpy's check, naming the parameter, and refusing ``''`` too."""
-        unknown = [p.name for p in parameter_list
-                   if isinstance(p, Parameter) and p.name not in self._parameters]
+        unknown = [
+            p.name
+            for p in parameter_list
+            if isinstance(p, Parameter) and p.name not in self._parameters
+        ]
         if unknown:
             raise UnknownParameterError(unknown, self._parameters)
         super()._check_undeclared_parameters(parameter_list)
 
-    def _apply_floating_point_range(self, parameter: Parameter,
-                                    floating_point_range: FloatingPointRange):
+    def _apply_floating_point_range(
+        self, parameter: Parameter, floating_point_range: FloatingPointRange
+    ):
         """The range check made exact (the reason is rewritten by :meth:`_apply_descriptor`)."""
         if in_range(parameter.value, floating_point_range):
             return SetParametersResult(successful=True)
@@ -308,11 +402,15 @@ class ParametersMixin:
         allowed = getattr(self, "_allowed", {})  # rclpy calls this during Node.__init__ too
         if not result.successful and name in allowed:
             if "read-only" in result.reason:
-                result.reason = (f"{name} is read-only: set it at start "
-                                 f"(--ros-args -p {name}:=...); allowed: {allowed[name]}")
+                result.reason = (
+                    f"{name} is read-only: set it at start "
+                    f"(--ros-args -p {name}:=...); allowed: {allowed[name]}"
+                )
             else:
-                result.reason = (f"{name} = {parameter.value!r} ({parameter.type_.name}) refused: "
-                                 f"allowed {allowed[name]}")
+                result.reason = (
+                    f"{name} = {parameter.value!r} ({parameter.type_.name}) refused: "
+                    f"allowed {allowed[name]}"
+                )
         return result
 
     def _pre_set(self, params: list[Parameter]) -> list[Parameter]:
@@ -322,8 +420,9 @@ class ParametersMixin:
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         for p in params:
             if isinstance(p.value, str) and control_character(p.value):
-                return SetParametersResult(successful=False,
-                                           reason=self._control_reason(p.name, p.value))
+                return SetParametersResult(
+                    successful=False, reason=self._control_reason(p.name, p.value)
+                )
         changes = {p.name: p.value for p in params if p.name in PARAM_SPECS}
         if changes:
             try:
@@ -350,5 +449,6 @@ class ParametersMixin:
                 self.get_logger().info(f"seed = {self._seed} (used by the next ~/reset)")
             elif p.name == "record_dir":
                 self._record_dir = str(p.value)
-                self.get_logger().info(f"record_dir = {self._record_dir!r} "
-                                       "(used when the next recording starts)")
+                self.get_logger().info(
+                    f"record_dir = {self._record_dir!r} (used when the next recording starts)"
+                )

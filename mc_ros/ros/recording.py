@@ -53,14 +53,16 @@ class RecordingMixin:
         try:
             try:
                 self._recorder.parameter_event(
-                    k, changed={p.name: parameter_value(p.value) for p in msg.changed_parameters},
+                    k,
+                    changed={p.name: parameter_value(p.value) for p in msg.changed_parameters},
                     new={p.name: parameter_value(p.value) for p in msg.new_parameters},
-                    deleted=[p.name for p in msg.deleted_parameters], event_stamp_ns=stamp)
+                    deleted=[p.name for p in msg.deleted_parameters],
+                    event_stamp_ns=stamp,
+                )
             except ParameterError:  # a type our CDR writer does not cover
                 self._recorder.parameter_event_bytes(k, bytes(serialize_message(msg)))
         except RecordingError as exc:
             self._pending.recording_failed = str(exc)
-
 
     def _recording(self, write, *args) -> None:
         """Call a recorder method; a failure stops the recording, never the stream."""
@@ -91,16 +93,27 @@ class RecordingMixin:
         settings = {name: self.get_parameter(name).value for name in parameters.settings_spec()}
         try:
             rec = SessionRecorder(
-                path, self._params, publish_rate=self._rate, model=self._model,
-                seed=self._sim.seed, namespace=self.get_namespace(), node=self.get_name(),
-                settings=settings, first_sample=self._k + 1, simulated_time_s=self._sim.t,
+                path,
+                self._params,
+                publish_rate=self._rate,
+                model=self._model,
+                seed=self._sim.seed,
+                namespace=self.get_namespace(),
+                node=self.get_name(),
+                settings=settings,
+                first_sample=self._k + 1,
+                simulated_time_s=self._sim.t,
                 auto_flush=False,  # poll() after each tick
                 stream_qos_profile=qos_from_rclpy(self._stream_qos),
                 parameter_events_qos=qos_from_rclpy(qos_profile_parameter_events),
-                encoder=self._encoder)
+                encoder=self._encoder,
+            )
             self._recorder = rec
-            rec.add_topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray",
-                          qos_from_rclpy(self._diag_qos))
+            rec.add_topic(
+                "/diagnostics",
+                "diagnostic_msgs/msg/DiagnosticArray",
+                qos_from_rclpy(self._diag_qos),
+            )
             if self._clock_pub is not None:
                 rec.add_topic("/clock", cdr.CLOCK, qos_from_rclpy(self._clock_qos))
         except RecordingError as exc:
@@ -115,8 +128,7 @@ class RecordingMixin:
             return
         try:
             rec.close()
-            self.get_logger().info(f"recording finished: {rec.path} ({rec.message_count} "
-                                   "messages)")
+            self.get_logger().info(f"recording finished: {rec.path} ({rec.message_count} messages)")
         except RecordingError as exc:
             self._recording_error = str(exc)
             self.get_logger().error(f"recording failed while finishing: {exc}")
@@ -130,12 +142,12 @@ class RecordingMixin:
             except RecordingError:
                 pass
         self._recording_error = error
-        self.get_logger().error(f"recording stopped: {error}; the simulation goes on "
-                                "(set record to true to try again)")
+        self.get_logger().error(
+            f"recording stopped: {error}; the simulation goes on (set record to true to try again)"
+        )
         self._pending.record = None
         try:
             self.set_parameters([Parameter("record", Parameter.Type.BOOL, False)])
         except Exception as exc:  # noqa: BLE001
             self.get_logger().warning(f"could not reset 'record': {exc}")
         self._pending.record = None
-

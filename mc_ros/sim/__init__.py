@@ -15,9 +15,16 @@ from mc_ros.sim.population import PopulationSimulator
 from mc_ros.sim.stochastic import DEFAULT_MAX_STEP, StochasticSimulator
 
 __all__ = [
-    "Simulator", "Samples", "StochasticSimulator", "MeanFieldSimulator", "PopulationSimulator",
+    "Simulator",
+    "Samples",
+    "StochasticSimulator",
+    "MeanFieldSimulator",
+    "PopulationSimulator",
     "make_simulator",
-    "MODELS", "DEFAULT_MAX_STEP", "DEFAULT_SAMPLE_PERIOD", "SAMPLE_FIELDS",
+    "MODELS",
+    "DEFAULT_MAX_STEP",
+    "DEFAULT_SAMPLE_PERIOD",
+    "SAMPLE_FIELDS",
 ]
 
 #: The simulators by their ``model`` name.
@@ -28,12 +35,18 @@ MODELS: dict[str, type[Simulator]] = {
 }
 
 
-def make_simulator(model: str, params: Params, seed: int = 0,
-                   sample_period: float = DEFAULT_SAMPLE_PERIOD, **options) -> Simulator:
+def make_simulator(
+    model: str,
+    params: Params,
+    seed: int = 0,
+    sample_period: float = DEFAULT_SAMPLE_PERIOD,
+    **options,
+) -> Simulator:
     """``StochasticSimulator``, ``MeanFieldSimulator`` or ``PopulationSimulator`` by name
     ("stochastic"/"meanfield"/"population"); ``options`` are the chosen class's keyword
     arguments."""
     if model not in MODELS:
-        raise ParameterError(f"model = {model!r}: expected 'stochastic', 'meanfield' or "
-                             "'population'")
+        raise ParameterError(
+            f"model = {model!r}: expected 'stochastic', 'meanfield' or 'population'"
+        )
     return MODELS[model](params, seed=seed, sample_period=sample_period, **options)

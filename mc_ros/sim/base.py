@@ -70,15 +70,33 @@ from mc_ros.core.labels import Regime
 from mc_ros.core.params import ParameterError, Params
 
 __all__ = [
-    "Simulator", "GridSimulator", "Samples", "Clock", "RegimeDetector", "SAMPLE_FIELDS",
-    "DEFAULT_SAMPLE_PERIOD", "check_params", "check_positive", "check_duration",
-    "check_sample_count", "check_budget",
+    "Simulator",
+    "GridSimulator",
+    "Samples",
+    "Clock",
+    "RegimeDetector",
+    "SAMPLE_FIELDS",
+    "DEFAULT_SAMPLE_PERIOD",
+    "check_params",
+    "check_positive",
+    "check_duration",
+    "check_sample_count",
+    "check_budget",
 ]
 
 DEFAULT_SAMPLE_PERIOD = 0.005  # [s] (200 Hz)
 #: Array fields of :class:`Samples`, in order.
-SAMPLE_FIELDS = ("t", "k", "n_m", "n_c", "x_c", "y", "traction", "substrate_displacement",
-                 "filament_position")
+SAMPLE_FIELDS = (
+    "t",
+    "k",
+    "n_m",
+    "n_c",
+    "x_c",
+    "y",
+    "traction",
+    "substrate_displacement",
+    "filament_position",
+)
 _GRID_TOL = 1e-9  # snap to the grid within this fraction of a sample period
 _REGIME_TAU = 1.0  # [s] averaging time of the regime detector
 _REGIME_WARMUP = 1.0  # [s] after reset before the regime is judged
@@ -107,8 +125,18 @@ class Samples:
     @classmethod
     def empty(cls) -> Samples:
         z = np.zeros(0)
-        return cls(t=z, k=np.zeros(0, dtype=np.int64), n_m=z, n_c=z, x_c=z, y=z, traction=z,
-                   substrate_displacement=z, filament_position=z, events=[])
+        return cls(
+            t=z,
+            k=np.zeros(0, dtype=np.int64),
+            n_m=z,
+            n_c=z,
+            x_c=z,
+            y=z,
+            traction=z,
+            substrate_displacement=z,
+            filament_position=z,
+            events=[],
+        )
 
     @classmethod
     def concatenate(cls, parts: list[Samples]) -> Samples:
@@ -127,13 +155,14 @@ class Samples:
 # The interface
 # ---------------------------------------------------------------------------------------------
 
+
 class Simulator(abc.ABC):
     """The streaming interface of both simulators (see the module docstring)."""
 
     @property
     @abc.abstractmethod
     def model(self) -> str:
-        """"stochastic" or "meanfield"."""
+        """ "stochastic" or "meanfield"."""
 
     @property
     @abc.abstractmethod
@@ -194,6 +223,7 @@ class Simulator(abc.ABC):
 # Argument checks
 # ---------------------------------------------------------------------------------------------
 
+
 def check_params(params) -> Params:
     """``params`` if it is a :class:`Params`, else :class:`ParameterError`."""
     if not isinstance(params, Params):
@@ -213,8 +243,9 @@ def check_positive(name: str, value, unit: str = "s") -> float:
 
 def check_duration(duration) -> float:
     """``advance``'s duration [s]: a finite number >= 0."""
-    if isinstance(duration, bool) or not isinstance(duration, (int, float, np.floating,
-                                                                np.integer)):
+    if isinstance(duration, bool) or not isinstance(
+        duration, (int, float, np.floating, np.integer)
+    ):
         raise ParameterError(f"duration: expected a number of seconds, got {duration!r}")
     d = float(duration)
     if not (math.isfinite(d) and d >= 0):
@@ -233,16 +264,21 @@ def check_budget(budget_s) -> float | None:
     """``advance_samples``'s wall-clock budget [s]: None (no bound) or a positive number."""
     if budget_s is None:
         return None
-    if isinstance(budget_s, bool) or not isinstance(budget_s, (int, float, np.floating)) \
-            or not (budget_s > 0 and math.isfinite(budget_s)):
-        raise ParameterError(f"budget_s = {budget_s!r} must be a positive number of seconds "
-                             "or None")
+    if (
+        isinstance(budget_s, bool)
+        or not isinstance(budget_s, (int, float, np.floating))
+        or not (budget_s > 0 and math.isfinite(budget_s))
+    ):
+        raise ParameterError(
+            f"budget_s = {budget_s!r} must be a positive number of seconds or None"
+        )
     return float(budget_s)
 
 
 # ---------------------------------------------------------------------------------------------
 # The sample grid and the regime, shared by both simulators
 # ---------------------------------------------------------------------------------------------
+
 
 class Clock:
     """Simulated time as (k, frac): t = k * sample_period + frac, 0 <= frac < sample_period."""
@@ -267,7 +303,9 @@ class Clock:
         return self.k * self.sp + self.frac
 
     def plan(self, duration: float) -> tuple[list[float], list[bool], int, float]:
-        """Segments to simulate for ``duration``: (segment lengths, recorded flags, new k, new frac)."""
+        """Segments to simulate for ``duration``.
+
+        Returns (segment lengths, recorded flags, new k, new frac)."""
         units = self.frac / self.sp + duration / self.sp
         n_whole = math.floor(units + _GRID_TOL)
         rem = units - n_whole
@@ -319,8 +357,10 @@ class RegimeDetector:
         if new == self.regime:
             return []
         old, self.regime = self.regime, new
-        return [f"t={t_now:.6f} s: regime {old} -> {new}: the clutches carry {100 * share:.0f} % "
-                f"of the mean motor force ({pull * 1e12:.3g} pN) over the last ~1 s"]
+        return [
+            f"t={t_now:.6f} s: regime {old} -> {new}: the clutches carry {100 * share:.0f} % "
+            f"of the mean motor force ({pull * 1e12:.3g} pN) over the last ~1 s"
+        ]
 
     def state(self) -> dict:
         """Plain values (the regime as its string)."""
@@ -368,9 +408,15 @@ class GridSimulator(Simulator):
 
     def _grid_state(self) -> dict:
         """The shared part of :meth:`get_state`: model, parameters, seed, grid clock, regime."""
-        return {"model": self.model, "params": self._params.to_dict(), "seed": self.seed,
-                "sample_period": self._sample_period, "k": self._clock.k,
-                "frac": self._clock.frac, "regime": self._regime.state()}
+        return {
+            "model": self.model,
+            "params": self._params.to_dict(),
+            "seed": self.seed,
+            "sample_period": self._sample_period,
+            "k": self._clock.k,
+            "frac": self._clock.frac,
+            "regime": self._regime.state(),
+        }
 
     def _restore_grid_state(self, state: dict) -> None:
         """Restore what :meth:`_grid_state` saved (refusing another model's snapshot)."""

@@ -72,17 +72,65 @@ from numba import njit
 from mc_ros.core.limits import KERNEL_EXP_CAP as EXP_CAP
 from mc_ros.core.limits import KERNEL_RATE_MAX as RATE_MAX
 from mc_ros.sim.layout import (
-    FST, FST_INT_F_CLUTCH, FST_INT_F_MOTOR, FST_TIME, FST_TIME_NO_CLUTCH, FST_X, FST_X_OFFSET,
-    FST_Z, PAR_COMPLIANT, PAR_K_S,
-    IST, IST_CLIPPED, IST_CLUTCH_ATTACH, IST_CLUTCH_DETACH, IST_MOTOR_ATTACH, IST_MOTOR_DETACH,
-    IST_N_C, IST_N_C_TOTAL, IST_N_M, IST_N_M_TOTAL, IST_STEP_BACK, IST_STEP_FORWARD, IST_STOPS,
-    LAYOUT, OUT, OUT_FILAMENT_POSITION, OUT_N_C, OUT_N_M, OUT_TRACTION, OUT_X_C, OUT_Y, PAR,
-    PAR_CLAMPED, PAR_F_B, PAR_F_D, PAR_F_S, PAR_GAMMA, PAR_K_OFF, PAR_K_ON, PAR_KAPPA_C,
-    PAR_KAPPA_M, PAR_KBT, PAR_MAX_STEP, PAR_OMEGA_A, PAR_OMEGA_D0, PAR_SIGMA, PAR_V_B, PAR_V_U,
+    FST,
+    FST_INT_F_CLUTCH,
+    FST_INT_F_MOTOR,
+    FST_TIME,
+    FST_TIME_NO_CLUTCH,
+    FST_X,
+    FST_X_OFFSET,
+    FST_Z,
+    IST,
+    IST_CLIPPED,
+    IST_CLUTCH_ATTACH,
+    IST_CLUTCH_DETACH,
+    IST_MOTOR_ATTACH,
+    IST_MOTOR_DETACH,
+    IST_N_C,
+    IST_N_C_TOTAL,
+    IST_N_M,
+    IST_N_M_TOTAL,
+    IST_STEP_BACK,
+    IST_STEP_FORWARD,
+    IST_STOPS,
+    LAYOUT,
+    OUT,
+    OUT_FILAMENT_POSITION,
+    OUT_N_C,
+    OUT_N_M,
+    OUT_TRACTION,
+    OUT_X_C,
+    OUT_Y,
+    PAR,
+    PAR_CLAMPED,
+    PAR_COMPLIANT,
+    PAR_F_B,
+    PAR_F_D,
+    PAR_F_S,
+    PAR_GAMMA,
+    PAR_K_OFF,
+    PAR_K_ON,
+    PAR_K_S,
+    PAR_KAPPA_C,
+    PAR_KAPPA_M,
+    PAR_KBT,
+    PAR_MAX_STEP,
+    PAR_OMEGA_A,
+    PAR_OMEGA_D0,
+    PAR_SIGMA,
+    PAR_V_B,
+    PAR_V_U,
 )
 
 __all__ = [
-    "EXP_CAP", "PAR", "IST", "FST", "OUT", "pack_params", "new_state", "run_segments",
+    "EXP_CAP",
+    "PAR",
+    "IST",
+    "FST",
+    "OUT",
+    "pack_params",
+    "new_state",
+    "run_segments",
     "motor_renewal_clamped",
 ]
 
@@ -153,8 +201,25 @@ def _load_factor(y, c, ep, en, qp, qn, i):
 
 
 @njit(cache=True)
-def run_segments(rng, par, bm, ac, ist, fst, seg, rec, out, rate_d, rate_s, rate_c,
-                 qp_m, qn_m, qp_c, qn_c, max_stops):
+def run_segments(
+    rng,
+    par,
+    bm,
+    ac,
+    ist,
+    fst,
+    seg,
+    rec,
+    out,
+    rate_d,
+    rate_s,
+    rate_c,
+    qp_m,
+    qn_m,
+    qp_c,
+    qn_c,
+    max_stops,
+):
     """Simulate consecutive segments of durations ``seg`` [s].
 
     At the end of segment s with ``rec[s]`` true, a sample row (columns :data:`OUT`) is written
@@ -324,8 +389,7 @@ def run_segments(rng, par, bm, ac, ist, fst, seg, rec, out, rate_d, rate_s, rate
                 xi = rng.standard_normal()
                 if stiff > 0.0:
                     oma = -math.expm1(-stiff * dt / Gamma)  # 1 - a
-                    dX = ((f_m + f_c) / stiff * oma
-                          + math.sqrt(kBT / stiff * oma * (2.0 - oma)) * xi)
+                    dX = (f_m + f_c) / stiff * oma + math.sqrt(kBT / stiff * oma * (2.0 - oma)) * xi
                 else:
                     dX = diff * math.sqrt(dt) * xi
                 X += dX
@@ -495,6 +559,7 @@ def motor_renewal_clamped(p, k_max: int = 400):
 # ---------------------------------------------------------------------------------------------
 # Stale-cache guard (numba keys its cache on this file, not on imported constants)
 # ---------------------------------------------------------------------------------------------
+
 
 def _constants() -> tuple:
     """The module-level constants the kernel code reads, as Python has them now."""

@@ -17,7 +17,6 @@ cache, which the kernel checks against this module on first use (see its docstri
 
 from __future__ import annotations
 
-
 # -- par: float64 parameter vector (SI) --------------------------------------------------------
 PAR_V_U = 0  #: unloaded motor velocity [m/s]
 PAR_V_B = 1  #: back velocity magnitude [m/s]
@@ -73,31 +72,59 @@ OUT_FILAMENT_POSITION = 5  #: filament displacement since the start [m]
 
 #: Name -> index of ``par`` (the names are the :class:`~mc_ros.core.params.Params` fields).
 PAR = {
-    "v_u": PAR_V_U, "v_b": PAR_V_B, "omega_a": PAR_OMEGA_A, "omega_d0": PAR_OMEGA_D0,
-    "k_on": PAR_K_ON, "k_off": PAR_K_OFF, "f_s": PAR_F_S, "f_d": PAR_F_D, "F_b": PAR_F_B,
-    "kappa_m": PAR_KAPPA_M, "kappa_c": PAR_KAPPA_C, "Gamma": PAR_GAMMA, "kBT": PAR_KBT,
-    "sigma": PAR_SIGMA, "max_step": PAR_MAX_STEP, "clamped": PAR_CLAMPED, "k_s": PAR_K_S,
+    "v_u": PAR_V_U,
+    "v_b": PAR_V_B,
+    "omega_a": PAR_OMEGA_A,
+    "omega_d0": PAR_OMEGA_D0,
+    "k_on": PAR_K_ON,
+    "k_off": PAR_K_OFF,
+    "f_s": PAR_F_S,
+    "f_d": PAR_F_D,
+    "F_b": PAR_F_B,
+    "kappa_m": PAR_KAPPA_M,
+    "kappa_c": PAR_KAPPA_C,
+    "Gamma": PAR_GAMMA,
+    "kBT": PAR_KBT,
+    "sigma": PAR_SIGMA,
+    "max_step": PAR_MAX_STEP,
+    "clamped": PAR_CLAMPED,
+    "k_s": PAR_K_S,
     "compliant_substrate": PAR_COMPLIANT,
 }
 #: Name -> index of ``ist``: counts, totals, then the counters of ``StochasticSimulator.counters``.
 IST = {
-    "n_m": IST_N_M, "n_c": IST_N_C, "N_m": IST_N_M_TOTAL, "N_c": IST_N_C_TOTAL,
-    "motor_attach": IST_MOTOR_ATTACH, "motor_detach": IST_MOTOR_DETACH,
-    "step_forward": IST_STEP_FORWARD, "step_back": IST_STEP_BACK,
-    "clutch_attach": IST_CLUTCH_ATTACH, "clutch_detach": IST_CLUTCH_DETACH,
-    "clipped": IST_CLIPPED, "stops": IST_STOPS,
+    "n_m": IST_N_M,
+    "n_c": IST_N_C,
+    "N_m": IST_N_M_TOTAL,
+    "N_c": IST_N_C_TOTAL,
+    "motor_attach": IST_MOTOR_ATTACH,
+    "motor_detach": IST_MOTOR_DETACH,
+    "step_forward": IST_STEP_FORWARD,
+    "step_back": IST_STEP_BACK,
+    "clutch_attach": IST_CLUTCH_ATTACH,
+    "clutch_detach": IST_CLUTCH_DETACH,
+    "clipped": IST_CLIPPED,
+    "stops": IST_STOPS,
 }
 #: Index of the first event counter in ``ist``.
 IST_FIRST_COUNTER = IST_MOTOR_ATTACH
 #: Name -> index of ``fst``.
 FST = {
-    "X": FST_X, "X_offset": FST_X_OFFSET, "int_F_motor": FST_INT_F_MOTOR,
-    "int_F_clutch": FST_INT_F_CLUTCH, "time_no_clutch": FST_TIME_NO_CLUTCH, "time": FST_TIME,
+    "X": FST_X,
+    "X_offset": FST_X_OFFSET,
+    "int_F_motor": FST_INT_F_MOTOR,
+    "int_F_clutch": FST_INT_F_CLUTCH,
+    "time_no_clutch": FST_TIME_NO_CLUTCH,
+    "time": FST_TIME,
     "Z": FST_Z,
 }
 #: Name -> column of a sample row ``out``.
 OUT = {
-    "n_m": OUT_N_M, "n_c": OUT_N_C, "y": OUT_Y, "x_c": OUT_X_C, "traction": OUT_TRACTION,
+    "n_m": OUT_N_M,
+    "n_c": OUT_N_C,
+    "y": OUT_Y,
+    "x_c": OUT_X_C,
+    "traction": OUT_TRACTION,
     "filament_position": OUT_FILAMENT_POSITION,
 }
 
@@ -109,4 +136,5 @@ for _name, _table in (("PAR", PAR), ("IST", IST), ("FST", FST), ("OUT", OUT)):
 LAYOUT = tuple(i for t in (PAR, IST, FST, OUT) for i in t.values())
 
 __all__ = ["PAR", "IST", "FST", "OUT", "LAYOUT"] + sorted(
-    name for name in dir() if name.startswith(("PAR_", "IST_", "FST_", "OUT_")))
+    name for name in dir() if name.startswith(("PAR_", "IST_", "FST_", "OUT_"))
+)

@@ -15,11 +15,17 @@ from mc_ros.core.equations import LAWS, ode_rhs
 from mc_ros.core.fixed_points import fixed_point
 from mc_ros.core.limits import MEANFIELD_EXP_CAP
 from mc_ros.core.params import ParameterError, Params
-from mc_ros.sim.deadline import DeadlineChunks, with_deadline
 from mc_ros.sim.base import (
-    DEFAULT_SAMPLE_PERIOD, Clock, GridSimulator, RegimeDetector, Samples, check_duration,
-    check_params, check_positive,
+    DEFAULT_SAMPLE_PERIOD,
+    Clock,
+    GridSimulator,
+    RegimeDetector,
+    Samples,
+    check_duration,
+    check_params,
+    check_positive,
 )
+from mc_ros.sim.deadline import DeadlineChunks, with_deadline
 
 __all__ = ["MeanFieldSimulator", "PIECEWISE_RAMP"]
 
@@ -57,9 +63,16 @@ class MeanFieldSimulator(DeadlineChunks, GridSimulator):
 
     model = "meanfield"
 
-    def __init__(self, params: Params, seed: int = 0, sample_period: float = DEFAULT_SAMPLE_PERIOD,
-                 law: str = "linear", rtol: float = 1e-6, atol: float = 1e-9,
-                 initial="fixed_point"):
+    def __init__(
+        self,
+        params: Params,
+        seed: int = 0,
+        sample_period: float = DEFAULT_SAMPLE_PERIOD,
+        law: str = "linear",
+        rtol: float = 1e-6,
+        atol: float = 1e-9,
+        initial="fixed_point",
+    ):
         check_params(params)
         if law not in LAWS:
             raise ParameterError(f"force_velocity law = {law!r}: expected 'linear' or 'piecewise'")
@@ -67,8 +80,10 @@ class MeanFieldSimulator(DeadlineChunks, GridSimulator):
         self.rtol = check_positive("rtol", rtol, "")
         self.atol = check_positive("atol", atol, "")
         if isinstance(initial, str) and initial not in ("fixed_point", "empty"):
-            raise ParameterError(f"initial = {initial!r}: expected 'fixed_point', 'empty' or a "
-                                 "state (x_c [m], y [m], n_m, n_c)")
+            raise ParameterError(
+                f"initial = {initial!r}: expected 'fixed_point', 'empty' or a "
+                "state (x_c [m], y [m], n_m, n_c)"
+            )
         self.initial = initial
         self._sample_period = check_positive("sample_period", sample_period)
         self._params = params
@@ -95,8 +110,9 @@ class MeanFieldSimulator(DeadlineChunks, GridSimulator):
             fp = fixed_point(d)
         if bool(fp.exists) and np.all(np.isfinite(fp.as_array())):
             # 5 % less clutch load than the fixed point, so that oscillations can develop
-            return np.array([0.95 * float(fp.x_c) * d.l0, float(fp.y) * d.l0, float(fp.n_m),
-                             float(fp.n_c)])
+            return np.array(
+                [0.95 * float(fp.x_c) * d.l0, float(fp.y) * d.l0, float(fp.n_m), float(fp.n_c)]
+            )
         # no fixed point: every clutch bound and unloaded, motors free
         return np.array([0.0, 0.0, 0.0, p.N_c])
 
@@ -112,15 +128,20 @@ class MeanFieldSimulator(DeadlineChunks, GridSimulator):
         check_params(params)
         old = self._params
         t = self.t
-        events = [f"t={t:.6f} s: {n} {getattr(old, n):g} -> {v:g}"
-                  for n, v in params.to_dict().items() if v != getattr(old, n)]
+        events = [
+            f"t={t:.6f} s: {n} {getattr(old, n):g} -> {v:g}"
+            for n, v in params.to_dict().items()
+            if v != getattr(old, n)
+        ]
         pos = self._filament(self._s, old)
         x_s = self._s[3] * old.kappa_c * self._s[0] / old.k_s  # the substrate (a read-out if rigid)
         for i, name in ((2, "N_m"), (3, "N_c")):
             total = getattr(params, name)
             if self._s[i] > total:
-                events.append(f"t={t:.6f} s: attached {name[2:]} count {self._s[i]:.6g} "
-                              f"reduced to the new {name} = {total:g}")
+                events.append(
+                    f"t={t:.6f} s: attached {name[2:]} count {self._s[i]:.6g} "
+                    f"reduced to the new {name} = {total:g}"
+                )
                 self._s[i] = total
         if params.compliant_substrate:
             # the substrate relaxes at once to k_s x_s = n_c kappa_c x_c with the filament where
@@ -128,8 +149,10 @@ class MeanFieldSimulator(DeadlineChunks, GridSimulator):
             u = self._s[0] + x_s
             x_c = u * params.k_s / (params.k_s + self._s[3] * params.kappa_c)
             if x_c != self._s[0] and abs(x_c - self._s[0]) > 1e-12 * abs(u):
-                events.append(f"t={t:.6f} s: substrate relaxed: x_c {self._s[0] * 1e9:.4g} -> "
-                              f"{x_c * 1e9:.4g} nm")
+                events.append(
+                    f"t={t:.6f} s: substrate relaxed: x_c {self._s[0] * 1e9:.4g} -> "
+                    f"{x_c * 1e9:.4g} nm"
+                )
                 self._s[0] = x_c
         self._params = params
         self._x_ref += self._filament(self._s, params) - pos  # the filament does not jump
@@ -165,7 +188,7 @@ class MeanFieldSimulator(DeadlineChunks, GridSimulator):
             d = p.dimensionless()
             scale = np.array([d.l0, d.l0, 1.0, 1.0])
             s0 = self._s / scale
-            offs = (np.arange(1, n_rec + 1) * c.sp - c.frac)  # [s] from now
+            offs = np.arange(1, n_rec + 1) * c.sp - c.frac  # [s] from now
             tau_end = float(sum(segs)) / d.tau
             ends_on_grid = n_rec > 0 and rec[-1]
             t_eval = offs / d.tau
@@ -181,12 +204,20 @@ class MeanFieldSimulator(DeadlineChunks, GridSimulator):
             if Y is None:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")  # stiffness notes; failures are checked
-                    sol = solve_ivp(fun, (0.0, tau_end), s0, method="Radau",
-                                    t_eval=t_eval, rtol=self.rtol, atol=self.atol)
+                    sol = solve_ivp(
+                        fun,
+                        (0.0, tau_end),
+                        s0,
+                        method="Radau",
+                        t_eval=t_eval,
+                        rtol=self.rtol,
+                        atol=self.atol,
+                    )
                 Y = sol.y.T
                 if Y.shape[0] != t_eval.size or not np.all(np.isfinite(Y)):
-                    raise RuntimeError(f"mean-field integration failed at t = {c.t:g} s: "
-                                       f"{sol.message}")
+                    raise RuntimeError(
+                        f"mean-field integration failed at t = {c.t:g} s: {sol.message}"
+                    )
             Y = Y * scale
             out = Y[:n_rec]
             self._s = Y[-1].copy()
@@ -200,13 +231,29 @@ class MeanFieldSimulator(DeadlineChunks, GridSimulator):
             f_m = float(np.mean(-allx[:, 2] * p.kappa_m * allx[:, 1]))
             f_c = float(np.mean(-allx[:, 3] * p.kappa_c * allx[:, 0]))
             events = self._regime.update(f_m, f_c, duration, p, c.t)
-        return Samples(t=t, k=k, n_m=n_m, n_c=n_c, x_c=x_c.copy(), y=y.copy(), traction=traction,
-                       substrate_displacement=traction / p.k_s,
-                       filament_position=self._filament(out, p) - self._x_ref, events=events)
+        return Samples(
+            t=t,
+            k=k,
+            n_m=n_m,
+            n_c=n_c,
+            x_c=x_c.copy(),
+            y=y.copy(),
+            traction=traction,
+            substrate_displacement=traction / p.k_s,
+            filament_position=self._filament(out, p) - self._x_ref,
+            events=events,
+        )
 
     def get_state(self) -> dict:
-        return {**self._grid_state(), "law": self.law, "rtol": self.rtol, "atol": self.atol,
-                "s": self._s.copy(), "x_ref": self._x_ref, "initial": copy.deepcopy(self.initial)}
+        return {
+            **self._grid_state(),
+            "law": self.law,
+            "rtol": self.rtol,
+            "atol": self.atol,
+            "s": self._s.copy(),
+            "x_ref": self._x_ref,
+            "initial": copy.deepcopy(self.initial),
+        }
 
     def set_state(self, state: dict) -> None:
         self._restore_grid_state(state)

@@ -29,8 +29,15 @@ class Pacer:
     ``window``: [s] wall window of :meth:`achieved_factor`.
     """
 
-    def __init__(self, rate: float, factor: float = 1.0, *, max_catch_up: float = 0.1,
-                 max_lag: float = 1.0, window: float = 2.0):
+    def __init__(
+        self,
+        rate: float,
+        factor: float = 1.0,
+        *,
+        max_catch_up: float = 0.1,
+        max_lag: float = 1.0,
+        window: float = 2.0,
+    ):
         if not (rate > 0 and math.isfinite(rate)):
             raise ValueError(f"rate = {rate!r}: must be > 0 Hz")
         if not (factor > 0 and math.isfinite(factor)):

@@ -22,11 +22,17 @@ import numpy as np
 from mc_ros.core.params import ParameterError, Params
 from mc_ros.core.population.grid import PopulationError
 from mc_ros.core.population.system import System, make_system, remap_masses
-from mc_ros.sim.deadline import DeadlineChunks, with_deadline
 from mc_ros.sim.base import (
-    DEFAULT_SAMPLE_PERIOD, Clock, GridSimulator, RegimeDetector, Samples, check_duration,
-    check_params, check_positive,
+    DEFAULT_SAMPLE_PERIOD,
+    Clock,
+    GridSimulator,
+    RegimeDetector,
+    Samples,
+    check_duration,
+    check_params,
+    check_positive,
 )
+from mc_ros.sim.deadline import DeadlineChunks, with_deadline
 
 __all__ = ["PopulationSimulator"]
 
@@ -38,9 +44,15 @@ class PopulationSimulator(DeadlineChunks, GridSimulator):
 
     model = "population"
 
-    def __init__(self, params: Params, seed: int = 0,
-                 sample_period: float = DEFAULT_SAMPLE_PERIOD, resolution: float = 0.5,
-                 rtol: float = 1e-4, initial="free"):
+    def __init__(
+        self,
+        params: Params,
+        seed: int = 0,
+        sample_period: float = DEFAULT_SAMPLE_PERIOD,
+        resolution: float = 0.5,
+        rtol: float = 1e-4,
+        initial="free",
+    ):
         check_params(params)
         self.resolution = check_positive("resolution", resolution, "")
         self.rtol = check_positive("rtol", rtol, "")
@@ -73,8 +85,11 @@ class PopulationSimulator(DeadlineChunks, GridSimulator):
     def set_params(self, params: Params) -> list[str]:
         check_params(params)
         old, t = self._params, self.t
-        events = [f"t={t:.6f} s: {n} {getattr(old, n):g} -> {v:g}"
-                  for n, v in params.to_dict().items() if v != getattr(old, n)]
+        events = [
+            f"t={t:.6f} s: {n} {getattr(old, n):g} -> {v:g}"
+            for n, v in params.to_dict().items()
+            if v != getattr(old, n)
+        ]
         if not events:
             self._params = params
             return events
@@ -85,8 +100,14 @@ class PopulationSimulator(DeadlineChunks, GridSimulator):
         return events
 
     def get_state(self) -> dict:
-        return {**self._grid_state(), "resolution": self.resolution, "rtol": self.rtol,
-                "initial": copy.deepcopy(self.initial), "w": self._w.copy(), "X": self._X}
+        return {
+            **self._grid_state(),
+            "resolution": self.resolution,
+            "rtol": self.rtol,
+            "initial": copy.deepcopy(self.initial),
+            "w": self._w.copy(),
+            "X": self._X,
+        }
 
     def set_state(self, state: dict) -> None:
         self._restore_grid_state(state)
@@ -115,8 +136,7 @@ class PopulationSimulator(DeadlineChunks, GridSimulator):
         total = float(sum(segs))
         if total <= 0:
             c.move(k_new, frac_new)
-            return _samples(t, k, sysm.observe(np.zeros((sysm.nz + 1, 0))), p,
-                            np.zeros(0), [])
+            return _samples(t, k, sysm.observe(np.zeros((sysm.nz + 1, 0))), p, np.zeros(0), [])
         offs = np.minimum(np.arange(1, n_rec + 1) * c.sp - c.frac, total)
         if n_rec and rec[-1]:
             offs[-1] = total
@@ -129,8 +149,9 @@ class PopulationSimulator(DeadlineChunks, GridSimulator):
         finally:
             sysm.f = sysm_f
         obs = sysm.observe(W)
-        X = self._X + np.concatenate([[0.0], np.cumsum(0.5 * np.diff(tt)
-                                                       * (obs["V"][1:] + obs["V"][:-1]))])
+        X = self._X + np.concatenate(
+            [[0.0], np.cumsum(0.5 * np.diff(tt) * (obs["V"][1:] + obs["V"][:-1]))]
+        )
         idx = np.searchsorted(tt, offs)
         self._w, self._X = W[:, -1].copy(), float(X[-1])
         c.move(k_new, frac_new)
@@ -142,10 +163,18 @@ class PopulationSimulator(DeadlineChunks, GridSimulator):
 
 def _samples(t, k, obs: dict, p: Params, X: np.ndarray, events: list) -> Samples:
     traction = np.asarray(obs["traction"], float)
-    return Samples(t=t, k=k, n_m=np.maximum(obs["n_m"], 0.0), n_c=np.maximum(obs["n_c"], 0.0),
-                   x_c=np.asarray(obs["x_c"], float), y=np.asarray(obs["y"], float),
-                   traction=traction, substrate_displacement=traction / p.k_s,
-                   filament_position=np.asarray(X, float), events=events)
+    return Samples(
+        t=t,
+        k=k,
+        n_m=np.maximum(obs["n_m"], 0.0),
+        n_c=np.maximum(obs["n_c"], 0.0),
+        x_c=np.asarray(obs["x_c"], float),
+        y=np.asarray(obs["y"], float),
+        traction=traction,
+        substrate_displacement=traction / p.k_s,
+        filament_position=np.asarray(X, float),
+        events=events,
+    )
 
 
 def _carry_over(old: System, w: np.ndarray, new: System) -> tuple[np.ndarray, list[str]]:
@@ -154,7 +183,7 @@ def _carry_over(old: System, w: np.ndarray, new: System) -> tuple[np.ndarray, li
     the new N_m / N_c; the filament velocity from the new force balance."""
     notes: list[str] = []
     gm0, gm1 = old.ops.gm, new.ops.gm
-    m = remap_masses(gm0.faces, w[:gm0.n], gm1.faces)
+    m = remap_masses(gm0.faces, w[: gm0.n], gm1.faces)
     m *= _cap(m.sum(), new.p.N_m, "motor", notes)
     nm1 = gm1.n
     z = np.zeros(new.nz)
@@ -162,14 +191,14 @@ def _carry_over(old: System, w: np.ndarray, new: System) -> tuple[np.ndarray, li
     if old.koff0:
         n_c, S_c = w[gm0.n], w[gm0.n + 1]
     else:
-        c0 = w[gm0.n:old.nz]
+        c0 = w[gm0.n : old.nz]
         n_c, S_c = c0.sum(), old.ops.xm @ c0
     scale = _cap(n_c, new.p.N_c, "clutch", notes)
     if new.koff0:
         z[nm1], z[nm1 + 1] = n_c * scale, S_c * scale
     elif not old.koff0:
-        z[nm1:] = scale * remap_masses(old.ops.gc.faces, w[gm0.n:old.nz], new.ops.gc.faces)
-    elif n_c > 0:      # all attached clutches at their mean extension
+        z[nm1:] = scale * remap_masses(old.ops.gc.faces, w[gm0.n : old.nz], new.ops.gc.faces)
+    elif n_c > 0:  # all attached clutches at their mean extension
         x = S_c / n_c
         j = int(np.clip(np.searchsorted(new.ops.gc.faces, x) - 1, 0, new.ops.gc.n - 1))
         z[nm1 + j] = n_c * scale

@@ -14,14 +14,39 @@ import numpy as np
 
 from mc_ros.core.params import ParameterError, Params
 from mc_ros.sim import kernel as _k
-from mc_ros.sim.layout import (
-    FST, FST_INT_F_CLUTCH, FST_INT_F_MOTOR, FST_TIME, FST_X, FST_Z, IST, IST_FIRST_COUNTER, IST_N_C,
-    IST_N_C_TOTAL, IST_N_M, IST_N_M_TOTAL, IST_STOPS, OUT, OUT_FILAMENT_POSITION, OUT_N_C,
-    OUT_N_M, OUT_TRACTION, OUT_X_C, OUT_Y,
-)
 from mc_ros.sim.base import (
-    DEFAULT_SAMPLE_PERIOD, Clock, GridSimulator, RegimeDetector, Samples, check_budget,
-    check_duration, check_params, check_positive, check_sample_count,
+    DEFAULT_SAMPLE_PERIOD,
+    Clock,
+    GridSimulator,
+    RegimeDetector,
+    Samples,
+    check_budget,
+    check_duration,
+    check_params,
+    check_positive,
+    check_sample_count,
+)
+from mc_ros.sim.layout import (
+    FST,
+    FST_INT_F_CLUTCH,
+    FST_INT_F_MOTOR,
+    FST_TIME,
+    FST_X,
+    FST_Z,
+    IST,
+    IST_FIRST_COUNTER,
+    IST_N_C,
+    IST_N_C_TOTAL,
+    IST_N_M,
+    IST_N_M_TOTAL,
+    IST_STOPS,
+    OUT,
+    OUT_FILAMENT_POSITION,
+    OUT_N_C,
+    OUT_N_M,
+    OUT_TRACTION,
+    OUT_X_C,
+    OUT_Y,
 )
 
 __all__ = ["StochasticSimulator", "DEFAULT_MAX_STEP"]
@@ -48,9 +73,15 @@ class StochasticSimulator(GridSimulator):
 
     model = "stochastic"
 
-    def __init__(self, params: Params, seed: int = 0, sample_period: float = DEFAULT_SAMPLE_PERIOD,
-                 max_step: float = DEFAULT_MAX_STEP, clamped: bool = False,
-                 initial: str = "free"):
+    def __init__(
+        self,
+        params: Params,
+        seed: int = 0,
+        sample_period: float = DEFAULT_SAMPLE_PERIOD,
+        max_step: float = DEFAULT_MAX_STEP,
+        clamped: bool = False,
+        initial: str = "free",
+    ):
         check_params(params)
         self.max_step = check_positive("max_step", max_step)
         self.clamped = bool(clamped)
@@ -83,8 +114,15 @@ class StochasticSimulator(GridSimulator):
 
     def _alloc_scratch(self) -> None:
         N_m, N_c = int(self._ist[IST_N_M_TOTAL]), int(self._ist[IST_N_C_TOTAL])
-        self._scratch = (np.zeros(N_m), np.zeros(N_m), np.zeros(N_c), np.zeros(N_m),
-                         np.zeros(N_m), np.zeros(N_c), np.zeros(N_c))
+        self._scratch = (
+            np.zeros(N_m),
+            np.zeros(N_m),
+            np.zeros(N_c),
+            np.zeros(N_m),
+            np.zeros(N_m),
+            np.zeros(N_c),
+            np.zeros(N_c),
+        )
 
     # -- interface --------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> None:
@@ -94,7 +132,8 @@ class StochasticSimulator(GridSimulator):
         N_m, N_c = self._counts(self._params)
         self._rng = np.random.Generator(np.random.PCG64(self.seed))
         self._bm, self._ac, self._ist, self._fst = _k.new_state(
-            N_m, N_c, clutches_bound=(self.initial == "bound"))
+            N_m, N_c, clutches_bound=(self.initial == "bound")
+        )
         self._par = _k.pack_params(self._params, self.max_step, self.clamped)
         self._clock = Clock(self._sample_period)
         self._regime = RegimeDetector()
@@ -117,8 +156,10 @@ class StochasticSimulator(GridSimulator):
         events += self._resize("N_c", N_c, "clutch", IST_N_C, IST_N_C_TOTAL, "_ac", t)
         self._params = params
         if params.compliant_substrate and (
-                params.k_s != old.k_s or params.kappa_c != old.kappa_c
-                or int(self._ist[IST_N_C]) != n_c_before):
+            params.k_s != old.k_s
+            or params.kappa_c != old.kappa_c
+            or int(self._ist[IST_N_C]) != n_c_before
+        ):
             events += self._relax_substrate(x_s_before, t)
         self._par = _k.pack_params(params, self.max_step, self.clamped)
         self._alloc_scratch()
@@ -142,9 +183,11 @@ class StochasticSimulator(GridSimulator):
         x_s = p.kappa_c * (n_c * u - float(np.sum(self._ac[:n_c]))) / (p.k_s + n_c * p.kappa_c)
         self._fst[FST_Z] = u - x_s
         after = self._traction(p)
-        return [f"t={t:.6f} s: substrate relaxed to k_s x_s = traction: x_s "
-                f"{x_s_before * 1e9:.4g} -> {x_s * 1e9:.4g} nm, traction {before * 1e12:.4g} -> "
-                f"{after * 1e12:.4g} pN"]
+        return [
+            f"t={t:.6f} s: substrate relaxed to k_s x_s = traction: x_s "
+            f"{x_s_before * 1e9:.4g} -> {x_s * 1e9:.4g} nm, traction {before * 1e12:.4g} -> "
+            f"{after * 1e12:.4g} pN"
+        ]
 
     def _resize(self, name, new_total, noun, i_att, i_tot, arr_name, t) -> list[str]:
         old_total = int(self._ist[i_tot])
@@ -154,8 +197,11 @@ class StochasticSimulator(GridSimulator):
         arr = getattr(self, arr_name)
         msg = f"t={t:.6f} s: {name} {old_total} -> {new_total}: "
         if new_total > old_total:
-            msg += f"added {new_total - old_total} free {noun}es" if noun == "clutch" else \
-                f"added {new_total - old_total} free {noun}s"
+            msg += (
+                f"added {new_total - old_total} free {noun}es"
+                if noun == "clutch"
+                else f"added {new_total - old_total} free {noun}s"
+            )
             new_arr = np.zeros(new_total)
             new_arr[:n_att] = arr[:n_att]
         else:
@@ -167,10 +213,12 @@ class StochasticSimulator(GridSimulator):
             msg += f"removed {drop_free} free {noun}{plural}"
             if drop_att:
                 X = self._fst[FST_X]
-                ext = X - arr[n_att - drop_att:n_att]
+                ext = X - arr[n_att - drop_att : n_att]
                 kappa = self._params.kappa_c if noun == "clutch" else self._params.kappa_m
-                msg += (f" and {drop_att} attached {noun}{plural} (carrying "
-                        f"{kappa * ext.sum() * 1e12:.4g} pN)")
+                msg += (
+                    f" and {drop_att} attached {noun}{plural} (carrying "
+                    f"{kappa * ext.sum() * 1e12:.4g} pN)"
+                )
                 self._ist[i_att] = n_att - drop_att
             new_arr = np.zeros(new_total)
             keep = n_att - drop_att
@@ -260,28 +308,45 @@ class StochasticSimulator(GridSimulator):
             self._budget_exceeded += 1
             rest = float(seg[0])
         out = np.concatenate(rows) if rows else np.zeros((0, len(OUT)))
-        return self._samples(out, c.k + done, 0.0 if rest is None else c.sp - rest, before,
-                             rest)
+        return self._samples(out, c.k + done, 0.0 if rest is None else c.sp - rest, before, rest)
 
     def _kernel(self, seg: np.ndarray, rec: np.ndarray, max_stops: int = 0):
         """One kernel call over ``seg`` (modified in place when interrupted): (rows, s_stop)."""
         out = np.zeros((int(rec.sum()), len(OUT)))
-        irow, s_stop = _k.run_segments(self._rng, self._par, self._bm, self._ac, self._ist,
-                                       self._fst, seg, rec, out, *self._scratch, max_stops)
+        irow, s_stop = _k.run_segments(
+            self._rng,
+            self._par,
+            self._bm,
+            self._ac,
+            self._ist,
+            self._fst,
+            seg,
+            rec,
+            out,
+            *self._scratch,
+            max_stops,
+        )
         return out[:irow], int(s_stop)
 
     def _run(self, segs, rec, k_new, frac_new) -> Samples:
         before = self._fst[list(self._INTEGRALS)].copy()
         out = np.zeros((0, len(OUT)))
         if segs:
-            out, _ = self._kernel(np.asarray(segs, dtype=np.float64),
-                                  np.asarray(rec, dtype=np.bool_))
+            out, _ = self._kernel(
+                np.asarray(segs, dtype=np.float64), np.asarray(rec, dtype=np.bool_)
+            )
         return self._samples(out, k_new, frac_new, before)
 
     _INTEGRALS = (FST_INT_F_MOTOR, FST_INT_F_CLUTCH, FST_TIME)
 
-    def _samples(self, out: np.ndarray, k_new: int, frac_new: float,
-                 before: np.ndarray, left: float | None = None) -> Samples:
+    def _samples(
+        self,
+        out: np.ndarray,
+        k_new: int,
+        frac_new: float,
+        before: np.ndarray,
+        left: float | None = None,
+    ) -> Samples:
         """Samples from the kernel's rows; moves the clock to (k_new, frac_new). ``before``:
         the force and time integrals (``_INTEGRALS``) before the kernel ran."""
         c = self._clock
@@ -298,21 +363,36 @@ class StochasticSimulator(GridSimulator):
         if d_t > 0:
             events = self._regime.update(d_fm / d_t, d_fc / d_t, d_t, p, c.t)
         return Samples(
-            t=t, k=k, n_m=out[:, OUT_N_M].copy(), n_c=out[:, OUT_N_C].copy(),
-            y=out[:, OUT_Y].copy(), x_c=out[:, OUT_X_C].copy(), traction=traction,
+            t=t,
+            k=k,
+            n_m=out[:, OUT_N_M].copy(),
+            n_c=out[:, OUT_N_C].copy(),
+            y=out[:, OUT_Y].copy(),
+            x_c=out[:, OUT_X_C].copy(),
+            traction=traction,
             substrate_displacement=traction / p.k_s,
-            filament_position=out[:, OUT_FILAMENT_POSITION].copy(), events=events,
+            filament_position=out[:, OUT_FILAMENT_POSITION].copy(),
+            events=events,
         )
 
     def get_state(self) -> dict:
         """Complete snapshot (copies); :meth:`set_state` restores it exactly."""
         return {
-            "model": self.model, "params": self._params.to_dict(), "seed": self.seed,
-            "sample_period": self._sample_period, "max_step": self.max_step,
-            "clamped": self.clamped, "initial": self.initial,
-            "k": self._clock.k, "frac": self._clock.frac, "left": self._clock.left,
-            "bm": self._bm.copy(), "ac": self._ac.copy(), "ist": self._ist.copy(),
-            "fst": self._fst.copy(), "rng": copy.deepcopy(self._rng.bit_generator.state),
+            "model": self.model,
+            "params": self._params.to_dict(),
+            "seed": self.seed,
+            "sample_period": self._sample_period,
+            "max_step": self.max_step,
+            "clamped": self.clamped,
+            "initial": self.initial,
+            "k": self._clock.k,
+            "frac": self._clock.frac,
+            "left": self._clock.left,
+            "bm": self._bm.copy(),
+            "ac": self._ac.copy(),
+            "ist": self._ist.copy(),
+            "fst": self._fst.copy(),
+            "rng": copy.deepcopy(self._rng.bit_generator.state),
             "regime": self._regime.state(),
         }
 

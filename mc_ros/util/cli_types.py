@@ -8,10 +8,16 @@ from __future__ import annotations
 
 import argparse
 import math
-from typing import Callable
+from collections.abc import Callable
 
-__all__ = ["positive", "non_negative", "count", "add_parameter_options", "parse_args",
-           "OneLineParser"]
+__all__ = [
+    "positive",
+    "non_negative",
+    "count",
+    "add_parameter_options",
+    "parse_args",
+    "OneLineParser",
+]
 
 
 def _number(text: str, what: str) -> float:
@@ -29,6 +35,7 @@ def _bounded(name: str, ok: Callable[[float], bool], rule: str) -> Callable[[str
         if not (math.isfinite(v) and ok(v)):
             raise argparse.ArgumentTypeError(f"{what}must be {rule}, got {text!r}")
         return v
+
     return conv
 
 
@@ -54,21 +61,32 @@ def count(name: str = "") -> Callable[[str], int]:
         if v < 0:
             raise argparse.ArgumentTypeError(f"{what}must be >= 0, got {v}")
         return v
+
     return conv
 
 
 def add_parameter_options(ap: argparse.ArgumentParser, what: str) -> None:
     """``--params-file PATH|PRESET`` and repeatable ``-p/--param NAME=VALUE`` (SI units), the
     model parameters of a tool; ``what`` says which, e.g. "start parameters"."""
-    ap.add_argument("--params-file", metavar="PATH|PRESET",
-                    help=f"{what} from a ROS 2 parameter file or a preset name of config/ "
-                         "(e.g. stochastic_cycles)")
-    ap.add_argument("-p", "--param", action="append", default=[], metavar="NAME=VALUE",
-                    help=f"{what}: override in SI units (repeatable)")
+    ap.add_argument(
+        "--params-file",
+        metavar="PATH|PRESET",
+        help=f"{what} from a ROS 2 parameter file or a preset name of config/ "
+        "(e.g. stochastic_cycles)",
+    )
+    ap.add_argument(
+        "-p",
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help=f"{what}: override in SI units (repeatable)",
+    )
 
 
-def parse_args(ap: argparse.ArgumentParser, argv: list[str] | None
-               ) -> tuple[argparse.Namespace | None, int]:
+def parse_args(
+    ap: argparse.ArgumentParser, argv: list[str] | None
+) -> tuple[argparse.Namespace | None, int]:
     """``(args, 0)``, or ``(None, status)`` where argparse exits instead of returning:
     ``--help`` (0) or a usage error (2, its one line already printed), so that ``main`` can
     return the status instead of raising SystemExit."""
@@ -83,4 +101,3 @@ class OneLineParser(argparse.ArgumentParser):
 
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message}\n")
-

@@ -27,8 +27,14 @@ class StatusLine:
     meanwhile calls :meth:`end` first, so that it starts on a line of its own.
     """
 
-    def __init__(self, stream: TextIO | None = None, *, in_place: bool | None = None,
-                 prefix: str = "", erase: str = ERASE_TO_END):
+    def __init__(
+        self,
+        stream: TextIO | None = None,
+        *,
+        in_place: bool | None = None,
+        prefix: str = "",
+        erase: str = ERASE_TO_END,
+    ):
         self.stream = stream or sys.stderr
         self.in_place = self.stream.isatty() if in_place is None else in_place
         self.prefix, self.erase = prefix, erase
@@ -57,8 +63,15 @@ class Progress:
     ``unit`` and ``digits`` say how ``done/total`` reads, e.g. ``12.0/60 s simulated``.
     """
 
-    def __init__(self, total: float, mode: str = "auto", delay: float = 1.0, stream=None,
-                 unit: str = "s simulated", digits: int = 1):
+    def __init__(
+        self,
+        total: float,
+        mode: str = "auto",
+        delay: float = 1.0,
+        stream=None,
+        unit: str = "s simulated",
+        digits: int = 1,
+    ):
         self.total, self.stream = total, stream or sys.stderr
         self.unit, self.digits = unit, digits
         self.enabled = mode == "always" or (mode == "auto" and self.stream.isatty())
@@ -83,8 +96,10 @@ class Progress:
         el = now - self.t0
         eta = el * (1 - frac) / frac if frac > 0 else float("inf")
         bar = "#" * int(30 * frac)
-        self.line.show(f"[{bar:<30s}] {100 * frac:5.1f}% {done:.{self.digits}f}/"
-                       f"{self.total:g} {self.unit}, {el:.0f} s elapsed, ETA {eta:.0f} s ")
+        self.line.show(
+            f"[{bar:<30s}] {100 * frac:5.1f}% {done:.{self.digits}f}/"
+            f"{self.total:g} {self.unit}, {el:.0f} s elapsed, ETA {eta:.0f} s "
+        )
 
     def close(self) -> None:
         self.line.end()

@@ -45,19 +45,41 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     if os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] != "LOCALHOST":
-        print("make_fixture: refusing to run without ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST",
-              file=sys.stderr)
+        print(
+            "make_fixture: refusing to run without ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST",
+            file=sys.stderr,
+        )
         return 2
 
     tmp = Path(tempfile.mkdtemp(prefix="mc_ros_fixture_"))
     env = dict(os.environ, PYTHONUNBUFFERED="1", RCUTILS_LOGGING_BUFFERED_STREAM="0")
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO)] + [p for p in env.get("PYTHONPATH", "")
-                                                       .split(os.pathsep) if p])
-    argv_node = [sys.executable, "-m", "mc_ros.ros.node", "--ros-args",
-                 "-p", "record:=true", "-p", f"record_dir:={tmp}", "-p", f"seed:={args.seed}",
-                 "-p", "model:=stochastic", "-p", "publish_rate:=200.0"]
-    proc = subprocess.Popen(argv_node, env=env, cwd=str(REPO), stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
+    env["PYTHONPATH"] = os.pathsep.join(
+        [str(REPO)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+    )
+    argv_node = [
+        sys.executable,
+        "-m",
+        "mc_ros.ros.node",
+        "--ros-args",
+        "-p",
+        "record:=true",
+        "-p",
+        f"record_dir:={tmp}",
+        "-p",
+        f"seed:={args.seed}",
+        "-p",
+        "model:=stochastic",
+        "-p",
+        "publish_rate:=200.0",
+    ]
+    proc = subprocess.Popen(
+        argv_node,
+        env=env,
+        cwd=str(REPO),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     lines: list[str] = []
     cond = threading.Condition()
 
@@ -82,8 +104,9 @@ def main(argv: list[str] | None = None) -> int:
                 if proc.poll() is not None:
                     raise RuntimeError("sim_node exited:\n" + "\n".join(lines[-40:]))
                 if time.monotonic() > deadline:
-                    raise RuntimeError(f"timed out waiting for {pattern!r}:\n"
-                                       + "\n".join(lines[-40:]))
+                    raise RuntimeError(
+                        f"timed out waiting for {pattern!r}:\n" + "\n".join(lines[-40:])
+                    )
                 cond.wait(0.2)
 
     import rclpy
@@ -116,12 +139,15 @@ def main(argv: list[str] | None = None) -> int:
         while time.monotonic() < t_rec + args.seconds / 2:
             rclpy.spin_once(node, timeout_sec=0.05)
         req = SetParameters.Request(
-            parameters=[Parameter("v_u", value=2.0 * v_u).to_parameter_msg()])
+            parameters=[Parameter("v_u", value=2.0 * v_u).to_parameter_msg()]
+        )
         res = call(setp, req, "set v_u")
         if not res.results[0].successful:
             raise RuntimeError(f"set v_u refused: {res.results[0].reason}")
-        print(f"make_fixture: v_u {v_u:g} -> {2 * v_u:g} m/s at "
-              f"{time.monotonic() - t_rec:.2f} s", flush=True)
+        print(
+            f"make_fixture: v_u {v_u:g} -> {2 * v_u:g} m/s at {time.monotonic() - t_rec:.2f} s",
+            flush=True,
+        )
         while time.monotonic() < t_rec + args.seconds:
             rclpy.spin_once(node, timeout_sec=0.05)
     finally:

@@ -29,9 +29,9 @@ from mc_ros.core.population.grid import (
     clutch_grid,
     clutch_rate,
     face_weights,
+    moment_vector,
     motor_grid,
     motor_rates,
-    moment_vector,
     stall_extension,
     transport_matrix,
 )

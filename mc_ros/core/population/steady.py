@@ -4,10 +4,9 @@ clutch solution (P5), and the k_off = 0 spring state (P7) (docs/population.md, s
 
 from __future__ import annotations
 
-from functools import partial
-
 import math
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 import scipy.sparse as sp

@@ -9,8 +9,8 @@ orders are unstable on the lightly damped transport modes).
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp

@@ -19,19 +19,46 @@ and Markdown, matplotlib). ``mc_ros.analysis``, the 0.1 path, is an alias of thi
 """
 
 from mc_ros.offline.analysis.classify import CLASSES, Rule, classify_signals, expected_classes
+from mc_ros.offline.analysis.inputs import (
+    ROLES,
+    Change,
+    Recording,
+    RecordingInputError,
+    Signal,
+    load_recording,
+    recording_from_arrays,
+)
 from mc_ros.offline.analysis.prediction import predict
 from mc_ros.offline.analysis.segments import (
-    Analysis, Segment, analyze, segment_bounds, transient_duration,
-)
-from mc_ros.offline.analysis.inputs import (
-    ROLES, Change, Recording, RecordingInputError, Signal, load_recording, recording_from_arrays,
+    Analysis,
+    Segment,
+    analyze,
+    segment_bounds,
+    transient_duration,
 )
 from mc_ros.offline.analysis.signals import SignalStats, signal_stats
 from mc_ros.offline.analysis.slips import Slips, detect_slips
 
 __all__ = [
-    "analyze", "Analysis", "Segment", "Rule", "CLASSES", "classify_signals", "predict",
-    "expected_classes", "segment_bounds", "transient_duration", "load_recording",
-    "recording_from_arrays", "Recording", "Signal", "Change", "RecordingInputError", "ROLES",
-    "signal_stats", "SignalStats", "Slips", "detect_slips",
+    "analyze",
+    "Analysis",
+    "Segment",
+    "Rule",
+    "CLASSES",
+    "classify_signals",
+    "predict",
+    "expected_classes",
+    "segment_bounds",
+    "transient_duration",
+    "load_recording",
+    "recording_from_arrays",
+    "Recording",
+    "Signal",
+    "Change",
+    "RecordingInputError",
+    "ROLES",
+    "signal_stats",
+    "SignalStats",
+    "Slips",
+    "detect_slips",
 ]

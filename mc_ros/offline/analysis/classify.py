@@ -10,8 +10,9 @@ the two. numpy only.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -19,13 +20,17 @@ from mc_ros.core.labels import ObservedClass, Phase, TrajectoryKind
 from mc_ros.offline.analysis.signals import SignalStats
 from mc_ros.offline.analysis.slips import Slips, detect_slips, load_and_fail, slip_signal
 
-__all__ = ["CLASSES", "Rule", "classify_signals", "expected_classes", "agreement",
-           "segment_slips"]
+__all__ = ["CLASSES", "Rule", "classify_signals", "expected_classes", "agreement", "segment_slips"]
 
 #: The classes the analysis assigns, in output order.
 CLASSES: tuple[ObservedClass, ...] = (
-    ObservedClass.STEADY, ObservedClass.NOISY_STEADY, ObservedClass.DECAYING_OSCILLATION,
-    ObservedClass.SUSTAINED_OSCILLATION, ObservedClass.RUNAWAY, ObservedClass.LOAD_AND_FAIL)
+    ObservedClass.STEADY,
+    ObservedClass.NOISY_STEADY,
+    ObservedClass.DECAYING_OSCILLATION,
+    ObservedClass.SUSTAINED_OSCILLATION,
+    ObservedClass.RUNAWAY,
+    ObservedClass.LOAD_AND_FAIL,
+)
 
 
 @dataclass(frozen=True)
@@ -100,8 +105,7 @@ def expected_classes(pred: dict) -> list[ObservedClass]:
     return [O.SUSTAINED_OSCILLATION, O.RUNAWAY]
 
 
-def segment_slips(sel: Mapping[str, Any], params: Mapping[str, float],
-                  rule: Rule) -> Slips | None:
+def segment_slips(sel: Mapping[str, Any], params: Mapping[str, float], rule: Rule) -> Slips | None:
     """The slips of an analysed stretch (``sel``: ``t`` and the roles), from the traction or,
     without it, from kappa_c n_c x_c; None without either."""
     src = slip_signal(sel, params)
@@ -111,9 +115,14 @@ def segment_slips(sel: Mapping[str, Any], params: Mapping[str, float],
     return detect_slips(t, traction, rule, signal=name)
 
 
-def classify_signals(stats: dict[str, SignalStats], sel: Mapping[str, Any],
-                     params: dict[str, float], rule: Rule, *,
-                     slips: Slips | None | bool = True) -> tuple[ObservedClass | None, dict]:
+def classify_signals(
+    stats: dict[str, SignalStats],
+    sel: Mapping[str, Any],
+    params: dict[str, float],
+    rule: Rule,
+    *,
+    slips: Slips | None | bool = True,
+) -> tuple[ObservedClass | None, dict]:
     """(class, evidence) of one segment from its signal statistics (rule in docs/analysis.md).
 
     ``sel``: the analysed arrays (``t`` and roles), used for the force balance and the slips.
@@ -130,22 +139,30 @@ def classify_signals(stats: dict[str, SignalStats], sel: Mapping[str, Any],
         return None, ev
     if slips is True:
         slips = segment_slips(sel, params, rule) if "t" in sel else None
-    cls = (_runaway(x, sel, params, rule, ev) or _steady(x, rule, ev)
-           or _load_and_fail(slips or None, rule, ev)
-           or _without_peak(x, sel["x_c"], rule, ev) or _decaying(x, rule, ev))
+    cls = (
+        _runaway(x, sel, params, rule, ev)
+        or _steady(x, rule, ev)
+        or _load_and_fail(slips or None, rule, ev)
+        or _without_peak(x, sel["x_c"], rule, ev)
+        or _decaying(x, rule, ev)
+    )
     if cls is not None:
         return cls, ev
     return _by_coherence(x, rule, ev), ev
 
 
-def _runaway(x: SignalStats, sel: Mapping[str, Any], params: dict[str, float], rule: Rule,
-             ev: dict[str, Any]) -> ObservedClass | None:
+def _runaway(
+    x: SignalStats, sel: Mapping[str, Any], params: dict[str, float], rule: Rule, ev: dict[str, Any]
+) -> ObservedClass | None:
     """Step 1, runaway: the clutches carry too little of the motor force, or x_c drifts away."""
     T = float(sel["t"][-1] - sel["t"][0]) if sel["t"].size > 1 else 0.0
     ratio = None
     force: Mapping[str, np.ndarray] | None = sel.get("force")
-    if force is None and all(k in sel for k in ("traction", "n_m", "y")) and \
-            sel["traction"].size == sel["n_m"].size == sel["y"].size > 1:
+    if (
+        force is None
+        and all(k in sel for k in ("traction", "n_m", "y"))
+        and sel["traction"].size == sel["n_m"].size == sel["y"].size > 1
+    ):
         force = sel
     if force is not None:
         f_c = abs(float(np.mean(force["traction"])))
@@ -154,18 +171,25 @@ def _runaway(x: SignalStats, sel: Mapping[str, Any], params: dict[str, float], r
             ratio = f_c / f_m
     ev["clutch_force_fraction"] = ratio
     if ratio is not None and ratio < rule.runaway_force_ratio:
-        ev["reason"] = (f"the clutches carry {100 * ratio:.0f} % of the mean motor force "
-                        f"(< {100 * rule.runaway_force_ratio:.0f} %): the filament slides")
+        ev["reason"] = (
+            f"the clutches carry {100 * ratio:.0f} % of the mean motor force "
+            f"(< {100 * rule.runaway_force_ratio:.0f} %): the filament slides"
+        )
         return ObservedClass.RUNAWAY
     xv = sel["x_c"]
     m = max(1, xv.size // 10)
     growing = abs(float(np.mean(xv[-m:]))) > 2 * abs(float(np.mean(xv[:m])))
-    drift_sig = (abs(x.drift_per_s or 0.0) * T / x.detrended_std
-                 if x.detrended_std else (math.inf if x.drift_per_s else 0.0))
+    drift_sig = (
+        abs(x.drift_per_s or 0.0) * T / x.detrended_std
+        if x.detrended_std
+        else (math.inf if x.drift_per_s else 0.0)
+    )
     ev["drift_sigmas"] = drift_sig if math.isfinite(drift_sig) else None
     if growing and drift_sig > rule.runaway_drift_sigmas:
-        ev["reason"] = (f"x_c drifts by {drift_sig:.0f} standard deviations of its fluctuation "
-                        "and keeps growing")
+        ev["reason"] = (
+            f"x_c drifts by {drift_sig:.0f} standard deviations of its fluctuation "
+            "and keeps growing"
+        )
         return ObservedClass.RUNAWAY
     return None
 
@@ -180,8 +204,7 @@ def _steady(x: SignalStats, rule: Rule, ev: dict[str, Any]) -> ObservedClass | N
     return None
 
 
-def _load_and_fail(slips: Slips | None, rule: Rule,
-                   ev: dict[str, Any]) -> ObservedClass | None:
+def _load_and_fail(slips: Slips | None, rule: Rule, ev: dict[str, Any]) -> ObservedClass | None:
     """Step 3, load and fail: repeated slow loading of |traction| ended by fast drops (the
     slips; :mod:`~mc_ros.offline.analysis.slips`), whatever the spectrum says."""
     if slips is None:
@@ -194,25 +217,37 @@ def _load_and_fail(slips: Slips | None, rule: Rule,
     return None
 
 
-def _without_peak(x: SignalStats, xv: np.ndarray, rule: Rule,
-                  ev: dict[str, Any]) -> ObservedClass | None:
+def _without_peak(
+    x: SignalStats, xv: np.ndarray, rule: Rule, ev: dict[str, Any]
+) -> ObservedClass | None:
     """Step 4, an oscillation at all? Without a spectral peak: steady if the last quarter has
     settled, noisy_steady otherwise."""
     n_cyc = int(x.cycle_amplitudes.size)
-    ev.update(contrast=_f(x.contrast), prominence=_f(x.prominence), cycles=n_cyc,
-              coherence=_f(x.coherence))
-    if (x.contrast or 0) >= rule.min_contrast and (x.prominence or 0) >= rule.min_prominence \
-            and n_cyc >= rule.min_cycles:
+    ev.update(
+        contrast=_f(x.contrast),
+        prominence=_f(x.prominence),
+        cycles=n_cyc,
+        coherence=_f(x.coherence),
+    )
+    if (
+        (x.contrast or 0) >= rule.min_contrast
+        and (x.prominence or 0) >= rule.min_prominence
+        and n_cyc >= rule.min_cycles
+    ):
         return None
-    tail = xv[-max(2, xv.size // 4):]
+    tail = xv[-max(2, xv.size // 4) :]
     tail_rel = float(np.std(tail)) / abs(float(np.mean(tail))) if np.mean(tail) else math.inf
     ev["tail_relative_std"] = tail_rel if math.isfinite(tail_rel) else None
     if tail_rel <= rule.steady_rel_std:
-        ev["reason"] = ("relaxes without oscillating: std of x_c over the last quarter is "
-                        f"{tail_rel:.1e} of its mean (<= {rule.steady_rel_std:g})")
+        ev["reason"] = (
+            "relaxes without oscillating: std of x_c over the last quarter is "
+            f"{tail_rel:.1e} of its mean (<= {rule.steady_rel_std:g})"
+        )
         return ObservedClass.STEADY
-    ev["reason"] = (f"fluctuating without a spectral peak (contrast {_g(x.contrast)}, "
-                    f"prominence {_g(x.prominence)}, {n_cyc} cycles)")
+    ev["reason"] = (
+        f"fluctuating without a spectral peak (contrast {_g(x.contrast)}, "
+        f"prominence {_g(x.prominence)}, {n_cyc} cycles)"
+    )
     return ObservedClass.NOISY_STEADY
 
 
@@ -242,31 +277,44 @@ def _by_coherence(x: SignalStats, rule: Rule, ev: dict[str, Any]) -> ObservedCla
     n_cyc = int(x.cycle_amplitudes.size)
     if x.coherence is None:  # fewer than ~11 periods: coherence over 5 periods not measurable
         if x.clean and n_cyc >= 6:
-            ev["reason"] = (f"clean cycles at {x.frequency_hz:.3g} Hz whose amplitude does not "
-                            f"decay ({n_cyc} cycles; too few to measure the coherence)")
+            ev["reason"] = (
+                f"clean cycles at {x.frequency_hz:.3g} Hz whose amplitude does not "
+                f"decay ({n_cyc} cycles; too few to measure the coherence)"
+            )
             return ObservedClass.SUSTAINED_OSCILLATION
-        ev["reason"] = (f"spectral peak at {x.frequency_hz:.3g} Hz, but {n_cyc} cycles are too "
-                        "few to tell a sustained oscillation from a damped one or from noise "
-                        "(the coherence needs ~11 periods; a longer segment decides)")
+        ev["reason"] = (
+            f"spectral peak at {x.frequency_hz:.3g} Hz, but {n_cyc} cycles are too "
+            "few to tell a sustained oscillation from a damped one or from noise "
+            "(the coherence needs ~11 periods; a longer segment decides)"
+        )
         ev["inconclusive"] = True
         return None if x.clean else ObservedClass.NOISY_STEADY
     coh = x.coherence
-    need = rule.min_coherence if x.clean else max(rule.min_coherence,
-                                                  rule.coherence_cycles / math.sqrt(n_cyc))
+    need = (
+        rule.min_coherence
+        if x.clean
+        else max(rule.min_coherence, rule.coherence_cycles / math.sqrt(n_cyc))
+    )
     ev["coherence_needed"] = need
     if coh >= need:
-        ev["reason"] = (f"spectral peak at {x.frequency_hz:.3g} Hz, coherent over 5 periods "
-                        f"({coh:.2f} >= {need:.2g})")
+        ev["reason"] = (
+            f"spectral peak at {x.frequency_hz:.3g} Hz, coherent over 5 periods "
+            f"({coh:.2f} >= {need:.2g})"
+        )
         return ObservedClass.SUSTAINED_OSCILLATION
     if coh >= rule.min_coherence:
-        ev["reason"] = (f"spectral peak at {x.frequency_hz:.3g} Hz, coherence {coh:.2f}, but "
-                        f"{n_cyc} noisy cycles are too few to tell a sustained oscillation from "
-                        f"noise (coherence {need:.2g} needed; a longer segment decides)")
+        ev["reason"] = (
+            f"spectral peak at {x.frequency_hz:.3g} Hz, coherence {coh:.2f}, but "
+            f"{n_cyc} noisy cycles are too few to tell a sustained oscillation from "
+            f"noise (coherence {need:.2g} needed; a longer segment decides)"
+        )
         ev["inconclusive"] = True
         return ObservedClass.NOISY_STEADY
-    ev["reason"] = (f"spectral peak at {x.frequency_hz:.3g} Hz but the oscillation loses "
-                    f"coherence within 5 periods ({_g(x.coherence)} < {rule.min_coherence:g}): "
-                    "noise-driven, damped")
+    ev["reason"] = (
+        f"spectral peak at {x.frequency_hz:.3g} Hz but the oscillation loses "
+        f"coherence within 5 periods ({_g(x.coherence)} < {rule.min_coherence:g}): "
+        "noise-driven, damped"
+    )
     return ObservedClass.DECAYING_OSCILLATION
 
 
@@ -283,9 +331,14 @@ def _g(v) -> str:
     return "n/a" if v is None else f"{v:.2g}"
 
 
-def agreement(observed: str | None, stats: dict[str, SignalStats], pred: dict | None,
-               model: str | None, rule: Rule,
-               evidence: dict | None = None) -> tuple[bool | None, dict]:
+def agreement(
+    observed: str | None,
+    stats: dict[str, SignalStats],
+    pred: dict | None,
+    model: str | None,
+    rule: Rule,
+    evidence: dict | None = None,
+) -> tuple[bool | None, dict]:
     """(agrees, the ``agreement`` object) of an observed class and a prediction: the class is
     among :func:`expected_classes`, and a sustained oscillation's frequency is within
     ``rule.frequency_tolerance`` of the mean-field limit cycle's; None when either is
@@ -295,9 +348,15 @@ def agreement(observed: str | None, stats: dict[str, SignalStats], pred: dict | 
     expected = pred["expected_classes"]
     cls_ok = observed in expected
     if not cls_ok and (evidence or {}).get("inconclusive"):
-        return None, {"class": None, "frequency": None, "expected": expected,
-                      "note": (f"inconclusive: a spectral peak, but too few cycles to confirm "
-                               f"or rule out the predicted {' or '.join(expected)}")}
+        return None, {
+            "class": None,
+            "frequency": None,
+            "expected": expected,
+            "note": (
+                f"inconclusive: a spectral peak, but too few cycles to confirm "
+                f"or rule out the predicted {' or '.join(expected)}"
+            ),
+        }
     freq_ok = None
     note = ""
     lc = pred.get("limit_cycle")
@@ -305,19 +364,27 @@ def agreement(observed: str | None, stats: dict[str, SignalStats], pred: dict | 
     if cls_ok and observed == ObservedClass.SUSTAINED_OSCILLATION and lc and x and x.frequency_hz:
         rel = x.frequency_hz / lc["frequency_hz"] - 1
         freq_ok = abs(rel) <= rule.frequency_tolerance
-        note = (f"frequency {x.frequency_hz:.4g} Hz vs mean-field limit cycle "
-                f"{lc['frequency_hz']:.4g} Hz ({100 * rel:+.1f} %)")
+        note = (
+            f"frequency {x.frequency_hz:.4g} Hz vs mean-field limit cycle "
+            f"{lc['frequency_hz']:.4g} Hz ({100 * rel:+.1f} %)"
+        )
     if not cls_ok:
-        note = (f"observed {observed}, the mean-field theory predicts "
-                f"{' or '.join(expected)} (phase {pred['phase']})")
+        note = (
+            f"observed {observed}, the mean-field theory predicts "
+            f"{' or '.join(expected)} (phase {pred['phase']})"
+        )
         if pred.get("fixed_point_exists") is False:
-            note += ("; it has no fixed point here (NFP) because it closes the equations on the "
-                     "mean extensions while each molecule binds unloaded and carries its own "
-                     "load (docs/kernel.md), so it does not apply here: compare with the "
-                     "population theory and the stochastic ensemble")
+            note += (
+                "; it has no fixed point here (NFP) because it closes the equations on the "
+                "mean extensions while each molecule binds unloaded and carries its own "
+                "load (docs/kernel.md), so it does not apply here: compare with the "
+                "population theory and the stochastic ensemble"
+            )
         elif model == "stochastic":
-            note += ("; the stochastic model (finite N_m, N_c) does not follow the mean-field "
-                     "prediction here")
+            note += (
+                "; the stochastic model (finite N_m, N_c) does not follow the mean-field "
+                "prediction here"
+            )
     elif freq_ok is False:
         note += ": outside the tolerance"
     agrees = bool(cls_ok and freq_ok is not False)

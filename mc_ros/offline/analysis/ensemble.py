@@ -28,12 +28,25 @@ import numpy as np
 from mc_ros.core.labels import ObservedClass
 from mc_ros.core.params import Params
 
-__all__ = ["Budget", "ensemble_seeds", "predict_stochastic", "agreement_stochastic",
-           "QUANTITIES", "MAX_RUN_S", "DEFAULT_RUNS", "MIN_RUNS", "DEFAULT_BUDGET_S"]
+__all__ = [
+    "Budget",
+    "ensemble_seeds",
+    "predict_stochastic",
+    "agreement_stochastic",
+    "QUANTITIES",
+    "MAX_RUN_S",
+    "DEFAULT_RUNS",
+    "MIN_RUNS",
+    "DEFAULT_BUDGET_S",
+]
 
 #: the per-run values the ensemble reports: key -> what it is
-QUANTITIES = {"n_m": "mean n_m", "n_c": "mean n_c", "traction": "mean traction [N]",
-              "slip_frequency_hz": "slips per second"}
+QUANTITIES = {
+    "n_m": "mean n_m",
+    "n_c": "mean n_c",
+    "traction": "mean traction [N]",
+    "slip_frequency_hz": "slips per second",
+}
 MAX_RUN_S = 120.0  #: longest run [s]
 NON_NEGATIVE = ("n_m", "n_c", "slip_frequency_hz")  #: intervals clipped at 0
 DEFAULT_RUNS = 8  #: runs per segment
@@ -61,8 +74,7 @@ class Budget:
         from mc_ros.sim import StochasticSimulator
 
         t0 = time.monotonic()
-        StochasticSimulator(Params(N_m=1, N_c=1), seed=1).advance_samples(1,
-                                                                          budget_s=self.left)
+        StochasticSimulator(Params(N_m=1, N_c=1), seed=1).advance_samples(1, budget_s=self.left)
         self.kernel_load_s = time.monotonic() - t0
 
     @property
@@ -76,20 +88,26 @@ class Budget:
         return time.monotonic() - self.start
 
 
-def ensemble_seeds(parameters: dict[str, float], start: float, end: float, runs: int,
-                   recording_seed: int | None = None) -> list[int]:
+def ensemble_seeds(
+    parameters: dict[str, float],
+    start: float,
+    end: float,
+    runs: int,
+    recording_seed: int | None = None,
+) -> list[int]:
     """``runs`` seeds fixed by the segment: its parameters, bounds [s] and the recording's
     seed (when recorded), never that seed itself. The same segment always gets the same
     ensemble; two recordings at the same parameters get independent ones (so the rate of
     false disagreements over sessions is the nominal one, not that of one draw)."""
-    key = repr((sorted(parameters.items()), round(float(start), 6), round(float(end), 6),
-                recording_seed))
+    key = repr(
+        (sorted(parameters.items()), round(float(start), 6), round(float(end), 6), recording_seed)
+    )
     avoid = recording_seed
     base = zlib.crc32(key.encode())
     out: list[int] = []
     k = 0
     while len(out) < runs:
-        s = (base + 7919 * k) % (2 ** 31 - 1)
+        s = (base + 7919 * k) % (2**31 - 1)
         k += 1
         if s != avoid and s not in out:
             out.append(s)
@@ -113,18 +131,30 @@ def _one_run(p: Params, seed: int, n: int, dt: float, rule, budget_s: float) -> 
     s = sim.advance_samples(n, budget_s=budget_s)
     if len(s) < n:
         return None
-    rec = recording_from_arrays(s.t, {r: getattr(s, r) for r in ("n_m", "n_c", "x_c", "y",
-                                                                 "traction")},
-                                params=p, model="stochastic")
+    rec = recording_from_arrays(
+        s.t,
+        {r: getattr(s, r) for r in ("n_m", "n_c", "x_c", "y", "traction")},
+        params=p,
+        model="stochastic",
+    )
     seg = analyze(rec, rule=rule, predict_=False, ensemble=False).segments[0]
-    values = {q: (seg.stats[q].mean if q in seg.stats else None) for q in ("n_m", "n_c",
-                                                                          "traction")}
+    values = {
+        q: (seg.stats[q].mean if q in seg.stats else None) for q in ("n_m", "n_c", "traction")
+    }
     values["slip_frequency_hz"] = seg.slips.frequency_hz if seg.slips is not None else None
     return _Run(seed, seg.observed_class, values)
 
 
-def predict_stochastic(seg, rule, budget: Budget, share_s: float, *, runs: int = DEFAULT_RUNS,
-                       sample_period: float, recording_seed: int | None = None) -> dict:
+def predict_stochastic(
+    seg,
+    rule,
+    budget: Budget,
+    share_s: float,
+    *,
+    runs: int = DEFAULT_RUNS,
+    sample_period: float,
+    recording_seed: int | None = None,
+) -> dict:
     """The ``predicted_stochastic`` object of a segment (``seg``: a
     :class:`~mc_ros.offline.analysis.segments.Segment`) within ``share_s`` seconds of
     ``budget``. Raises :class:`~mc_ros.core.params.ParameterError` for parameters the kernel
@@ -146,9 +176,15 @@ def predict_stochastic(seg, rule, budget: Budget, share_s: float, *, runs: int =
         done.append(r)
     wall = time.monotonic() - t0
     out: dict[str, Any] = {
-        "runs": len(seeds), "runs_finished": len(done), "complete": len(done) == len(seeds),
-        "seeds": seeds, "duration_s": n * sample_period, "sample_period": sample_period,
-        "transient_s": seg.transient_s, "wall_time_s": wall, "budget_s": share_s,
+        "runs": len(seeds),
+        "runs_finished": len(done),
+        "complete": len(done) == len(seeds),
+        "seeds": seeds,
+        "duration_s": n * sample_period,
+        "sample_period": sample_period,
+        "transient_s": seg.transient_s,
+        "wall_time_s": wall,
+        "budget_s": share_s,
     }
     for q in QUANTITIES:
         out[q] = _spread([r.values[q] for r in done])
@@ -160,8 +196,10 @@ def predict_stochastic(seg, rule, budget: Budget, share_s: float, *, runs: int =
     out["majority_class"] = next(iter(out["classes"]), None)
     if not out["complete"]:
         budget.exhausted = True
-        out["note"] = (f"budget ran out: {len(done)} of {len(seeds)} runs finished in "
-                       f"{wall:.2f} s (--ensemble-budget)")
+        out["note"] = (
+            f"budget ran out: {len(done)} of {len(seeds)} runs finished in "
+            f"{wall:.2f} s (--ensemble-budget)"
+        )
     return out
 
 
@@ -171,14 +209,19 @@ def _spread(values: list[float | None]) -> dict | None:
     if v.size == 0:
         return None
     lo, hi = np.percentile(v, [5.0, 95.0])
-    return {"mean": float(v.mean()), "std": float(v.std(ddof=1)) if v.size > 1 else None,
-            "range": [float(lo), float(hi)], "n": int(v.size)}
+    return {
+        "mean": float(v.mean()),
+        "std": float(v.std(ddof=1)) if v.size > 1 else None,
+        "range": [float(lo), float(hi)],
+        "n": int(v.size),
+    }
 
 
 def _observed_values(seg) -> dict[str, float | None]:
     """The segment's own values of :data:`QUANTITIES`."""
-    out: dict[str, float | None] = {q: (seg.stats[q].mean if q in seg.stats else None)
-                                    for q in ("n_m", "n_c", "traction")}
+    out: dict[str, float | None] = {
+        q: (seg.stats[q].mean if q in seg.stats else None) for q in ("n_m", "n_c", "traction")
+    }
     out["slip_frequency_hz"] = seg.slips.frequency_hz if seg.slips is not None else None
     return out
 
@@ -201,16 +244,22 @@ def agreement_stochastic(seg, pred: dict | None) -> tuple[bool | None, dict]:
     runs' prediction interval for one more run, at a joint level of 95 % (Bonferroni over the
     quantities compared). None when not classified or fewer than 2 runs finished."""
     if pred is None:
-        return None, {"class": None, "frequency": None, "expected": None,
-                      "note": "no stochastic ensemble"}
+        return None, {
+            "class": None,
+            "frequency": None,
+            "expected": None,
+            "note": "no stochastic ensemble",
+        }
     expected = list(pred["classes"])
     if seg.observed_class is None or pred["runs_finished"] < 2:
-        why = ("not classified" if seg.observed_class is None
-               else f"{pred.get('note') or 'too few runs'}; 2 runs needed to compare")
+        why = (
+            "not classified"
+            if seg.observed_class is None
+            else f"{pred.get('note') or 'too few runs'}; 2 runs needed to compare"
+        )
         return None, {"class": None, "frequency": None, "expected": expected, "note": why}
     obs = _observed_values(seg)
-    compared = [q for q in QUANTITIES if obs[q] is not None and pred.get(q)
-                and pred[q]["n"] >= 2]
+    compared = [q for q in QUANTITIES if obs[q] is not None and pred.get(q) and pred[q]["n"] >= 2]
     level = 1 - FALSE_DISAGREEMENT / max(1, len(compared))
     checks: dict[str, dict] = {}
     # a slip frequency is a count over the analysed time: not resolved finer than one slip
@@ -229,8 +278,14 @@ def agreement_stochastic(seg, pred: dict | None) -> tuple[bool | None, dict]:
     freq = checks.get("slip_frequency_hz", {}).get("ok")
     agrees = cls_ok and all(c["ok"] for c in checks.values())
     note = _note(seg, pred, cls_ok, checks, level)
-    return agrees, {"class": cls_ok, "frequency": freq, "expected": expected,
-                    "quantities": checks, "level": level, "note": note}
+    return agrees, {
+        "class": cls_ok,
+        "frequency": freq,
+        "expected": expected,
+        "quantities": checks,
+        "level": level,
+        "note": note,
+    }
 
 
 def _note(seg, pred: dict, cls_ok: bool, checks: dict, level: float) -> str:
@@ -238,18 +293,26 @@ def _note(seg, pred: dict, cls_ok: bool, checks: dict, level: float) -> str:
     k = pred["runs_finished"]
     cls = str(seg.observed_class)
     got = pred["classes"].get(cls, 0)
-    head = (f"{cls} in {got} of {k} kernel runs at these parameters" if cls_ok
-            else f"observed {cls}, but the {k} kernel runs gave "
-                 + ", ".join(f"{c} ({m})" for c, m in pred["classes"].items()))
+    head = (
+        f"{cls} in {got} of {k} kernel runs at these parameters"
+        if cls_ok
+        else f"observed {cls}, but the {k} kernel runs gave "
+        + ", ".join(f"{c} ({m})" for c, m in pred["classes"].items())
+    )
     bad = [q for q, c in checks.items() if not c["ok"]]
     parts = []
     for q, c in checks.items():
         scale, unit = (1e12, " pN") if q == "traction" else (1.0, " Hz" if "freq" in q else "")
         lo, hi = c["interval"]
-        parts.append(f"{q} {c['observed'] * scale:.3g}{unit} "
-                     f"{'in' if c['ok'] else 'OUTSIDE'} [{lo * scale:.3g}, {hi * scale:.3g}]")
-    tail = (f"; {', '.join(parts)} ({100 * level:.1f} % prediction intervals of one more run)"
-            if parts else "")
+        parts.append(
+            f"{q} {c['observed'] * scale:.3g}{unit} "
+            f"{'in' if c['ok'] else 'OUTSIDE'} [{lo * scale:.3g}, {hi * scale:.3g}]"
+        )
+    tail = (
+        f"; {', '.join(parts)} ({100 * level:.1f} % prediction intervals of one more run)"
+        if parts
+        else ""
+    )
     if not pred["complete"]:
         tail += f"; {pred['note']}"
     verdict = "agrees" if cls_ok and not bad else "disagrees"

@@ -18,17 +18,27 @@ Topic of a role, first match: ``topics={"traction": "/fa1/traction"}`` (``--topi
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 import numpy as np
 
 from mc_ros.core.params import PARAM_SPECS, ParameterError, Params
 
-__all__ = ["Recording", "Signal", "Change", "load_recording", "recording_from_arrays",
-           "resolve_bag_path",
-           "ROLES", "REQUIRED_ROLES", "ROLE_TYPES", "RecordingInputError"]
+__all__ = [
+    "Recording",
+    "Signal",
+    "Change",
+    "load_recording",
+    "recording_from_arrays",
+    "resolve_bag_path",
+    "ROLES",
+    "REQUIRED_ROLES",
+    "ROLE_TYPES",
+    "RecordingInputError",
+]
 
 #: Signal roles analysed, in output order (substrate_displacement = traction / k_s is loaded
 #: when present but not analysed separately).
@@ -36,10 +46,14 @@ ROLES = ("n_m", "n_c", "x_c", "y", "traction")
 ALL_ROLES = ROLES + ("substrate_displacement",)
 #: The classification needs x_c; the others are analysed when present.
 REQUIRED_ROLES = ("x_c",)
-ROLE_TYPES = {"n_m": "std_msgs/msg/Float64", "n_c": "std_msgs/msg/Float64",
-              "x_c": "std_msgs/msg/Float64", "y": "std_msgs/msg/Float64",
-              "substrate_displacement": "std_msgs/msg/Float64",
-              "traction": "geometry_msgs/msg/WrenchStamped"}
+ROLE_TYPES = {
+    "n_m": "std_msgs/msg/Float64",
+    "n_c": "std_msgs/msg/Float64",
+    "x_c": "std_msgs/msg/Float64",
+    "y": "std_msgs/msg/Float64",
+    "substrate_displacement": "std_msgs/msg/Float64",
+    "traction": "geometry_msgs/msg/WrenchStamped",
+}
 #: Topics sim_node records beside the streams; neither used nor "unknown".
 KNOWN_EXTRA = ("/parameter_events", "/diagnostics", "/clock", "/rosout", "/tf", "/tf_static")
 
@@ -117,8 +131,10 @@ class Recording:
         try:
             import pandas as pd
         except ImportError:
-            raise ImportError("to_dataframe needs pandas (pip install pandas); "
-                              "Recording.arrays() gives the same as numpy arrays") from None
+            raise ImportError(
+                "to_dataframe needs pandas (pip install pandas); "
+                "Recording.arrays() gives the same as numpy arrays"
+            ) from None
         a = self.arrays()
         t = a.pop("t")
         return pd.DataFrame(a, index=pd.Index(t, name="t"))
@@ -139,8 +155,9 @@ def _model_value(name: str, v: Any) -> Any:
     return _number(v)
 
 
-def _start_params(recorded: Mapping[str, Any] | None, params: Params | None,
-                  overrides: Mapping[str, float] | None) -> tuple[dict[str, float], str, list[str]]:
+def _start_params(
+    recorded: Mapping[str, Any] | None, params: Params | None, overrides: Mapping[str, float] | None
+) -> tuple[dict[str, float], str, list[str]]:
     warns: list[str] = []
     base = Params()
     source = "defaults"
@@ -160,8 +177,11 @@ def _start_params(recorded: Mapping[str, Any] | None, params: Params | None,
         source = "options" if source == "defaults" else "recording+options"
     if overrides:
         base = base.replace(**dict(overrides))
-        source = "options" if source == "defaults" else (
-            source if source.endswith("options") else source + "+options")
+        source = (
+            "options"
+            if source == "defaults"
+            else (source if source.endswith("options") else source + "+options")
+        )
     return base.to_dict(), source, warns
 
 
@@ -185,8 +205,10 @@ def _resolve_role(bag, role: str, remap: Mapping[str, str], meta_topics: Mapping
     except KeyError:
         hits = [n for n in bag.topics if n.endswith("/" + role)]
         if len(hits) > 1:
-            return None, (f"{role}: several candidate topics ({', '.join(hits)}); choose one "
-                          f"with --topic {role}=NAME")
+            return None, (
+                f"{role}: several candidate topics ({', '.join(hits)}); choose one "
+                f"with --topic {role}=NAME"
+            )
         return None, None
 
 
@@ -207,8 +229,13 @@ def _first_sample_origin(meta: Mapping[str, Any], origin: int, warnings: list[st
     rate = _number(meta.get("publish_rate"))
     first = meta.get("first_sample")
     so, _problem = stamp_origin_ns(meta)  # (the reader has warned about a bad one)
-    if not (rate and isinstance(first, int) and not isinstance(first, bool) and first > 1
-            and so is not None):
+    if not (
+        rate
+        and isinstance(first, int)
+        and not isinstance(first, bool)
+        and first > 1
+        and so is not None
+    ):
         return origin
     from mc_ros.bag.streams import stamp_function
 
@@ -217,15 +244,22 @@ def _first_sample_origin(meta: Mapping[str, Any], origin: int, warnings: list[st
     except (ValueError, ZeroDivisionError, OverflowError):
         stamp = -1
     if not 0 <= stamp < 1 << 63:
-        warnings.append(f"mc_ros record: first_sample {first} at publish_rate {rate:g} Hz gives "
-                        "no time stamp; ignored")
+        warnings.append(
+            f"mc_ros record: first_sample {first} at publish_rate {rate:g} Hz gives "
+            "no time stamp; ignored"
+        )
         return origin
     return stamp
 
 
-def load_recording(path: str | Path, *, topics: Mapping[str, str] | None = None,
-                   params: Params | None = None, overrides: Mapping[str, float] | None = None,
-                   node: str | None = None) -> Recording:
+def load_recording(
+    path: str | Path,
+    *,
+    topics: Mapping[str, str] | None = None,
+    params: Params | None = None,
+    overrides: Mapping[str, float] | None = None,
+    node: str | None = None,
+) -> Recording:
     """Read a bag directory or ``.mcap`` file into a :class:`Recording`.
 
     ``topics``: role -> topic overrides. ``params``/``overrides``: start parameters replacing
@@ -242,8 +276,9 @@ def load_recording(path: str | Path, *, topics: Mapping[str, str] | None = None,
     remap = dict(topics or {})
     for role in remap:
         if role not in ALL_ROLES:
-            raise RecordingInputError(f"--topic {role}=...: unknown signal; known: "
-                                      f"{', '.join(ALL_ROLES)}")
+            raise RecordingInputError(
+                f"--topic {role}=...: unknown signal; known: {', '.join(ALL_ROLES)}"
+            )
     path, note = resolve_bag_path(path)
     bag = read_bag(path)
     meta = bag.mc_ros or {}
@@ -289,7 +324,8 @@ def load_recording(path: str | Path, *, topics: Mapping[str, str] | None = None,
         raise RecordingInputError(
             f"{bag.path}: required topic x_c (std_msgs/msg/Float64) missing"
             + (f" ({'; '.join(why)})" if why else "")
-            + f"; topics in the recording: {have}; remap with --topic x_c=NAME")
+            + f"; topics in the recording: {have}; remap with --topic x_c=NAME"
+        )
     if missing:
         warnings.append("missing topics (not analysed): " + ", ".join(missing))
     unknown = sorted(n for n in bag.topics if n not in used.values() and n not in KNOWN_EXTRA)
@@ -300,36 +336,55 @@ def load_recording(path: str | Path, *, topics: Mapping[str, str] | None = None,
         counted = (bag.rosbag2_metadata or {}).get("message_count")
         lost = ""
         if isinstance(counted, int) and counted > bag.message_count:
-            lost = (f"; metadata.yaml had counted {counted} messages at its last update: "
-                    f"at least {counted - bag.message_count} lost")
-        warnings.append(f"truncated recording: data recovered up to t = "
-                        f"{max(ends) if ends else 0.0:.3f} s (every signal up to "
-                        f"{min(ends) if ends else 0.0:.3f} s){lost}")
+            lost = (
+                f"; metadata.yaml had counted {counted} messages at its last update: "
+                f"at least {counted - bag.message_count} lost"
+            )
+        warnings.append(
+            f"truncated recording: data recovered up to t = "
+            f"{max(ends) if ends else 0.0:.3f} s (every signal up to "
+            f"{min(ends) if ends else 0.0:.3f} s){lost}"
+        )
     # -- parameter changes ---------------------------------------------------------------------
     recorded_node = meta.get("node") if isinstance(meta.get("node"), str) else None
     changes, ignored = _changes(bag, origin, node or recorded_node, used.get("x_c"))
     resets = _resets(bag, origin, node)
     return Recording(
-        signals=signals, start_parameters=start, parameter_source=source, changes=changes,
-        path=str(bag.path), origin_ns=origin, model=meta.get("model") if isinstance(
-            meta.get("model"), str) else None,
+        signals=signals,
+        start_parameters=start,
+        parameter_source=source,
+        changes=changes,
+        path=str(bag.path),
+        origin_ns=origin,
+        model=meta.get("model") if isinstance(meta.get("model"), str) else None,
         seed=meta.get("seed") if isinstance(meta.get("seed"), int) else None,
-        sample_period=_number(meta.get("sample_period")), topics=used, missing_roles=missing,
-        unknown_topics=unknown, ignored_changes=ignored, resets=resets,
+        sample_period=_number(meta.get("sample_period")),
+        topics=used,
+        missing_roles=missing,
+        unknown_topics=unknown,
+        ignored_changes=ignored,
+        resets=resets,
         truncated=bag.truncated,
-        recovery=str(bag.recovery), bytes_lost=int(bag.recovery.bytes_lost),
-        messages=int(bag.message_count), warnings=warnings)
+        recovery=str(bag.recovery),
+        bytes_lost=int(bag.recovery.bytes_lost),
+        messages=int(bag.message_count),
+        warnings=warnings,
+    )
 
 
 def _resets(bag, origin: int, node: str | None) -> list[float]:
     """Times [s] of the recorded ``~/reset`` calls (of ``node`` only, when given)."""
     want = None if not node else {node, "/" + node.lstrip("/")}
-    return sorted((r.log_time_ns - origin) / 1e9 for r in bag.resets
-                  if want is None or not r.node or r.node in want)
+    return sorted(
+        (r.log_time_ns - origin) / 1e9
+        for r in bag.resets
+        if want is None or not r.node or r.node in want
+    )
 
 
-def _changes(bag, origin: int, node: str | None,
-             x_topic: str | None = None) -> tuple[list[Change], list[str]]:
+def _changes(
+    bag, origin: int, node: str | None, x_topic: str | None = None
+) -> tuple[list[Change], list[str]]:
     ignored: list[str] = []
     model_events = [c for c in bag.parameter_changes if c.name in PARAM_SPECS]
     other = sorted({c.name for c in bag.parameter_changes if c.name not in PARAM_SPECS})
@@ -347,13 +402,17 @@ def _changes(bag, origin: int, node: str | None,
             if same:
                 sim = same
             else:
-                ignored.append(f"model-parameter events from several sim_nodes "
-                               f"({', '.join(sim)}), none in the namespace of {x_topic}: "
-                               "all cut; choose one with --node")
+                ignored.append(
+                    f"model-parameter events from several sim_nodes "
+                    f"({', '.join(sim)}), none in the namespace of {x_topic}: "
+                    "all cut; choose one with --node"
+                )
         chosen = set(sim) if sim else (set(nodes) if len(nodes) == 1 else set())
         if not sim and len(nodes) > 1:
-            ignored.append(f"model-parameter events from several nodes ({', '.join(nodes)}) "
-                           "and none is sim_node: choose one with --node")
+            ignored.append(
+                f"model-parameter events from several nodes ({', '.join(nodes)}) "
+                "and none is sim_node: choose one with --node"
+            )
     out: list[Change] = []
     for c in model_events:
         if c.node not in chosen:
@@ -364,8 +423,10 @@ def _changes(bag, origin: int, node: str | None,
         v = _model_value(c.name, c.value)
         try:
             if v is None:
-                raise ParameterError(f"{c.name}: value {c.value!r} is not a "
-                                     + ("bool" if PARAM_SPECS[c.name].boolean else "number"))
+                raise ParameterError(
+                    f"{c.name}: value {c.value!r} is not a "
+                    + ("bool" if PARAM_SPECS[c.name].boolean else "number")
+                )
             PARAM_SPECS[c.name].check(v)
         except ParameterError as exc:
             ignored.append(f"event at t = {(c.log_time_ns - origin) / 1e9:.3f} s ignored: {exc}")
@@ -377,10 +438,15 @@ def _changes(bag, origin: int, node: str | None,
     return out, ignored
 
 
-def recording_from_arrays(t: np.ndarray, signals: Mapping[str, np.ndarray], *,
-                          params: Params | Mapping[str, float] | None = None,
-                          changes: Iterable[tuple[float, Mapping[str, float]]] = (),
-                          model: str | None = None, resets: Iterable[float] = ()) -> Recording:
+def recording_from_arrays(
+    t: np.ndarray,
+    signals: Mapping[str, np.ndarray],
+    *,
+    params: Params | Mapping[str, float] | None = None,
+    changes: Iterable[tuple[float, Mapping[str, float]]] = (),
+    model: str | None = None,
+    resets: Iterable[float] = (),
+) -> Recording:
     """A :class:`Recording` from arrays (for notebooks): ``t`` [s], ``signals`` role ->
     values (at least ``x_c``), start ``params`` (default the defaults), ``changes``
     ``[(t_s, {name: value})]`` and ``resets`` (times [s] at which the simulation restarted)."""
@@ -391,8 +457,9 @@ def recording_from_arrays(t: np.ndarray, signals: Mapping[str, np.ndarray], *,
             raise RecordingInputError(f"unknown signal {role!r}; known: {', '.join(ALL_ROLES)}")
         v = np.asarray(v, dtype=float)
         if v.shape != t.shape:
-            raise RecordingInputError(f"{role}: {v.shape[0] if v.ndim else 0} values for "
-                                      f"{t.size} times")
+            raise RecordingInputError(
+                f"{role}: {v.shape[0] if v.ndim else 0} values for {t.size} times"
+            )
         sig[role] = Signal(role, role, t, v)
     if "x_c" not in sig:
         raise RecordingInputError("signals need at least x_c")
@@ -409,8 +476,13 @@ def recording_from_arrays(t: np.ndarray, signals: Mapping[str, np.ndarray], *,
                 raise ParameterError(f"unknown parameter {name!r}")
             ch.append(Change(float(tc), name, PARAM_SPECS[name].check(value)))
     missing = [r for r in ROLES if r not in sig]
-    return Recording(signals=sig, start_parameters=start,
-                     parameter_source="arrays" if params is not None else "defaults",
-                     changes=sorted(ch, key=lambda c: c.t), model=model,
-                     resets=sorted(float(r) for r in resets),
-                     missing_roles=missing, topics={r: r for r in sig})
+    return Recording(
+        signals=sig,
+        start_parameters=start,
+        parameter_source="arrays" if params is not None else "defaults",
+        changes=sorted(ch, key=lambda c: c.t),
+        model=model,
+        resets=sorted(float(r) for r in resets),
+        missing_roles=missing,
+        topics={r: r for r in sig},
+    )

@@ -30,9 +30,17 @@ import numpy as np
 from mc_ros.core.labels import ObservedClass, Phase
 from mc_ros.core.params import Params
 
-__all__ = ["MODULE", "available", "predict_population", "expected_population_classes",
-           "agreement_population", "S1_DEVIATION", "population_phase_grid",
-           "population_phase_grid_cached", "cache_dir"]
+__all__ = [
+    "MODULE",
+    "available",
+    "predict_population",
+    "expected_population_classes",
+    "agreement_population",
+    "S1_DEVIATION",
+    "population_phase_grid",
+    "population_phase_grid_cached",
+    "cache_dir",
+]
 
 #: where the population theory lives
 MODULE = "mc_ros.core.population"
@@ -124,21 +132,35 @@ def _standard_errors(seg, ensemble: dict | None) -> dict[str, float | None]:
     return out
 
 
-def agreement_population(seg, pred: dict | None, problem: str | None,
-                         ensemble: dict | None) -> tuple[bool | None, dict]:
+def agreement_population(
+    seg, pred: dict | None, problem: str | None, ensemble: dict | None
+) -> tuple[bool | None, dict]:
     """(agrees_population, agreement_population) of a segment (see the module docstring)."""
     if pred is None:
-        return None, {"class": None, "frequency": None, "expected": None,
-                      "note": problem or "no population prediction"}
+        return None, {
+            "class": None,
+            "frequency": None,
+            "expected": None,
+            "note": problem or "no population prediction",
+        }
     expected = expected_population_classes(pred.get("phase"))
     if seg.observed_class is None:
-        return None, {"class": None, "frequency": None, "expected": expected,
-                      "note": "not classified"}
+        return None, {
+            "class": None,
+            "frequency": None,
+            "expected": expected,
+            "note": "not classified",
+        }
     cls_ok = seg.observed_class in expected
     means = _means(seg, pred, ensemble) if pred.get("phase") in (Phase.S, Phase.SS) else {}
     agrees = bool(cls_ok and all(m["ok"] for m in means.values()))
-    return agrees, {"class": cls_ok, "frequency": None, "expected": expected,
-                    "means": means, "note": _note(seg, pred, cls_ok, means)}
+    return agrees, {
+        "class": cls_ok,
+        "frequency": None,
+        "expected": expected,
+        "means": means,
+        "note": _note(seg, pred, cls_ok, means),
+    }
 
 
 def _means(seg, pred: dict, ensemble: dict | None) -> dict[str, dict]:
@@ -152,42 +174,60 @@ def _means(seg, pred: dict, ensemble: dict | None) -> dict[str, dict]:
         if st is None or st.mean is None or want is None:
             continue
         tol = rel * abs(want) + SE_FACTOR * (se[q] or 0.0)
-        out[q] = {"observed": st.mean, "predicted": want, "tolerance": tol,
-                  "standard_error": se[q], "ok": bool(abs(st.mean - want) <= tol)}
+        out[q] = {
+            "observed": st.mean,
+            "predicted": want,
+            "tolerance": tol,
+            "standard_error": se[q],
+            "ok": bool(abs(st.mean - want) <= tol),
+        }
     return out
 
 
 def _note(seg, pred: dict, cls_ok: bool, means: dict) -> str:
     """One sentence: what was compared, and why it agrees or not."""
     phase = pred.get("phase")
-    names: dict[str, str] = {Phase.S: "stable steady state", Phase.SS: "stable steady state (spiral)",
-             Phase.US: "unstable steady state (spiral)", Phase.U: "unstable steady state",
-             Phase.NFP: "no steady state"}
+    names: dict[str, str] = {
+        Phase.S: "stable steady state",
+        Phase.SS: "stable steady state (spiral)",
+        Phase.US: "unstable steady state (spiral)",
+        Phase.U: "unstable steady state",
+        Phase.NFP: "no steady state",
+    }
     head = f"population theory: {names.get(str(phase), phase)}"
     parts = [head]
     tr = means.get("traction")
     if tr:
         rel = tr["observed"] / tr["predicted"] - 1 if tr["predicted"] else math.nan
-        parts.append(f"traction {tr['predicted'] * 1e12:.3g} pN, observed mean "
-                     f"{tr['observed'] * 1e12:.3g} pN ({100 * rel:+.0f} %, tolerance "
-                     f"{tr['tolerance'] * 1e12:.2g} pN)")
+        parts.append(
+            f"traction {tr['predicted'] * 1e12:.3g} pN, observed mean "
+            f"{tr['observed'] * 1e12:.3g} pN ({100 * rel:+.0f} %, tolerance "
+            f"{tr['tolerance'] * 1e12:.2g} pN)"
+        )
     bad = [q for q, m in means.items() if not m["ok"]]
     if bad:
-        parts.append(f"{', '.join(bad)} outside the tolerance (the theory's s = 1 deviation "
-                     "plus 3 standard errors)")
+        parts.append(
+            f"{', '.join(bad)} outside the tolerance (the theory's s = 1 deviation "
+            "plus 3 standard errors)"
+        )
     cls = seg.observed_class
     if not cls_ok:
-        parts.append(f"observed {cls}, the phase allows "
-                     f"{' or '.join(expected_population_classes(phase)) or 'nothing'}")
+        parts.append(
+            f"observed {cls}, the phase allows "
+            f"{' or '.join(expected_population_classes(phase)) or 'nothing'}"
+        )
     elif cls == ObservedClass.LOAD_AND_FAIL and phase in (Phase.S, Phase.SS):
         f = seg.slips.frequency_hz if seg.slips is not None else None
         nc = seg.parameters.get("N_c")
-        parts.append(f"the load-and-fail cycles{f' at {f:.2g} Hz' if f else ''} are "
-                     f"noise-driven at N_c = {nc:g}: the theory has a stable steady state "
-                     "here, no limit cycle")
+        parts.append(
+            f"the load-and-fail cycles{f' at {f:.2g} Hz' if f else ''} are "
+            f"noise-driven at N_c = {nc:g}: the theory has a stable steady state "
+            "here, no limit cycle"
+        )
     elif phase in (Phase.US, Phase.U):
-        parts.append("means not compared at an unstable steady state (a cycle's mean is not "
-                     "the fixed point)")
+        parts.append(
+            "means not compared at an unstable steady state (a cycle's mean is not the fixed point)"
+        )
     return "; ".join(parts)
 
 
@@ -200,8 +240,9 @@ def population_phase_grid(p: Params, N_c: np.ndarray, v_u: np.ndarray) -> np.nda
     if fun is None:
         return None
     res: Any = fun(p, np.asarray(N_c, float), np.asarray(v_u, float))
-    phase = res.get("phase") if isinstance(res, dict) else (res[0] if isinstance(res, tuple)
-                                                             else res)
+    phase = (
+        res.get("phase") if isinstance(res, dict) else (res[0] if isinstance(res, tuple) else res)
+    )
     phase = np.asarray(phase)
     if phase.dtype.kind in ("U", "S", "O"):
         codes = {"S": 0, "SS": 1, "US": 2, "U": 3, "NFP": 4}
@@ -224,8 +265,9 @@ def cache_dir() -> Path:
 _GRIDS: dict[str, np.ndarray] = {}
 
 
-def population_phase_grid_cached(p: Params, N_c: np.ndarray,
-                                 v_u: np.ndarray) -> tuple[np.ndarray | None, str]:
+def population_phase_grid_cached(
+    p: Params, N_c: np.ndarray, v_u: np.ndarray
+) -> tuple[np.ndarray | None, str]:
     """(:func:`population_phase_grid`, why not): cached in memory and on disk
     (:func:`cache_dir`, keyed by the parameters, the grid and the theory's source)."""
     mod = _module()
@@ -235,8 +277,16 @@ def population_phase_grid_cached(p: Params, N_c: np.ndarray,
         return None, f"{MODULE} provides no phase_diagram / phase_grid"
     src = Path(getattr(mod, "__file__", "") or "")
     stamp = src.stat().st_mtime_ns if src.is_file() else 0
-    key = hashlib.sha1(repr((sorted(p.to_dict().items()), np.round(N_c, 9).tolist(),
-                             np.round(v_u, 15).tolist(), stamp)).encode()).hexdigest()[:20]
+    key = hashlib.sha1(
+        repr(
+            (
+                sorted(p.to_dict().items()),
+                np.round(N_c, 9).tolist(),
+                np.round(v_u, 15).tolist(),
+                stamp,
+            )
+        ).encode()
+    ).hexdigest()[:20]
     if key in _GRIDS:
         return _GRIDS[key], ""
     path = cache_dir() / f"population_grid_{key}.npy"

@@ -13,7 +13,8 @@ from __future__ import annotations
 import concurrent.futures
 import contextlib
 import functools
-from typing import Any, Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -46,8 +47,9 @@ def _linear_cached(key: tuple) -> dict:
         dist = float(p.v_u - nearest)
     re = [e[0] for e in res.eigenvalues_per_s]
     slow = min((abs(r) for r in re if abs(r) > 1e-9), default=None)
-    mf = {Phase.S: TrajectoryKind.STEADY,
-          Phase.SS: TrajectoryKind.DECAYING_OSCILLATION}.get(res.phase)
+    mf = {Phase.S: TrajectoryKind.STEADY, Phase.SS: TrajectoryKind.DECAYING_OSCILLATION}.get(
+        res.phase
+    )
     return {
         "phase": res.phase,
         "hopf_distance_v_u": dist,
@@ -74,8 +76,10 @@ def _limit_cycle_cached(key: tuple) -> dict:
         return {"mean_field_error": f"{type(exc).__name__}: {exc}"}
     out: dict[str, Any] = {"mean_field_class": c.cls}
     if c.cls == TrajectoryKind.LIMIT_CYCLE and c.frequency_hz:
-        out["limit_cycle"] = {"frequency_hz": float(c.frequency_hz),
-                              "amplitude_x_c": float(c.amplitude_x_c)}
+        out["limit_cycle"] = {
+            "frequency_hz": float(c.frequency_hz),
+            "amplitude_x_c": float(c.amplitude_x_c),
+        }
     return out
 
 
@@ -140,8 +144,7 @@ def _mf_cached(key: tuple, span: float):
     return tr2.t, tr2.x_c, tr2.n_m
 
 
-def mean_field_reference(p: Params, span: float = 2.0) -> tuple[np.ndarray, np.ndarray,
-                                                                 np.ndarray]:
+def mean_field_reference(p: Params, span: float = 2.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(t [s], x_c [m], n_m) of the mean-field ODE at ``p`` over ``span`` seconds, after
     4 s from the perturbed fixed point (the limit cycle, the fixed point, or a runaway)."""
     return _mf_cached(params_key(p), float(round(span, 3)))

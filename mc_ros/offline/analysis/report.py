@@ -2,7 +2,8 @@
 
 Figures: ``timeseries.png`` (all signals, segment boundaries, discarded transients shaded,
 the detected slips marked on the traction), per segment ``segment_<i>_traction.png`` (the
-traction with its slips: load peaks and drops marked), ``segment_<i>_portrait.png`` (n_m against x_c, as Fig. 3b of the paper, with the
+traction with its slips: load peaks and drops marked), ``segment_<i>_portrait.png``
+(n_m against x_c, as Fig. 3b of the paper, with the
 mean-field trajectory of the segment's parameters), ``segment_<i>_spectrum.png`` (Welch
 spectrum of x_c, observed peak and predicted frequencies marked),
 ``segment_<i>_comparison.png`` (the recorded x_c beside the mean-field x_c over the same
@@ -31,13 +32,22 @@ from mc_ros.offline.analysis.signals import welch_psd
 
 __all__ = ["write_report", "mean_field_reference"]
 
-_LABELS = {"x_c": ("x_c", "nm", 1e9), "y": ("y", "nm", 1e9), "n_m": ("n_m", "", 1.0),
-           "n_c": ("n_c", "", 1.0), "traction": ("traction", "pN", 1e12)}
-_CLASS_COLOURS = {ObservedClass.STEADY: "#440154", ObservedClass.NOISY_STEADY: "#5b7fa8",
-                  ObservedClass.DECAYING_OSCILLATION: "#33638D",
-                  ObservedClass.SUSTAINED_OSCILLATION: "#29AF7F",
-                  ObservedClass.RUNAWAY: "#d9a600", ObservedClass.LOAD_AND_FAIL: "#c0392b",
-                  None: "#999999"}
+_LABELS = {
+    "x_c": ("x_c", "nm", 1e9),
+    "y": ("y", "nm", 1e9),
+    "n_m": ("n_m", "", 1.0),
+    "n_c": ("n_c", "", 1.0),
+    "traction": ("traction", "pN", 1e12),
+}
+_CLASS_COLOURS = {
+    ObservedClass.STEADY: "#440154",
+    ObservedClass.NOISY_STEADY: "#5b7fa8",
+    ObservedClass.DECAYING_OSCILLATION: "#33638D",
+    ObservedClass.SUSTAINED_OSCILLATION: "#29AF7F",
+    ObservedClass.RUNAWAY: "#d9a600",
+    ObservedClass.LOAD_AND_FAIL: "#c0392b",
+    None: "#999999",
+}
 _MAX_PLOT = 20000
 
 
@@ -70,16 +80,20 @@ def _window(seg: Segment) -> float:
     lc = (seg.predicted or {}).get("limit_cycle") or {}
     f = lc.get("frequency_hz") or f
     span = 5.0 / f if f else 2.0
-    avail = float(seg.data["t"][-1] - seg.data["t"][0]) if seg.data.get("t", np.empty(0)).size > 1 \
+    avail = (
+        float(seg.data["t"][-1] - seg.data["t"][0])
+        if seg.data.get("t", np.empty(0)).size > 1
         else span
+    )
     return float(min(max(span, 0.5), 10.0, max(avail, 0.1)))
 
 
 def _timeseries(a: Analysis, out: Path, plt) -> str:
     rec = a.recording
     roles = [r for r in ("x_c", "y", "n_m", "n_c", "traction") if r in rec.signals]
-    fig, axes = plt.subplots(len(roles), 1, figsize=(10, 1.7 * len(roles) + 0.8), sharex=True,
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        len(roles), 1, figsize=(10, 1.7 * len(roles) + 0.8), sharex=True, squeeze=False
+    )
     for ax, role in zip(axes[:, 0], roles):
         s = rec.signals[role]
         name, unit, scale = _LABELS[role]
@@ -93,20 +107,31 @@ def _timeseries(a: Analysis, out: Path, plt) -> str:
             ax.axvline(seg.start, color="C3", lw=0.8, ls="--")
     top = axes[0, 0]
     for seg in a.segments:
-        top.text(0.5 * (seg.start + seg.end), 1.02, f"{seg.index}: {seg.observed_class or '?'}",
-                 transform=top.get_xaxis_transform(), ha="center", va="bottom", fontsize=7,
-                 color=_CLASS_COLOURS.get(seg.observed_class, "k"))
+        top.text(
+            0.5 * (seg.start + seg.end),
+            1.02,
+            f"{seg.index}: {seg.observed_class or '?'}",
+            transform=top.get_xaxis_transform(),
+            ha="center",
+            va="bottom",
+            fontsize=7,
+            color=_CLASS_COLOURS.get(seg.observed_class, "k"),
+        )
     axes[-1, 0].set_xlabel("t [s from the start of the recording]")
-    fig.suptitle(f"{Path(rec.path).name if rec.path else 'arrays'}"
-                 f"{' (' + rec.model + ')' if rec.model else ''}: segments (dashed), "
-                 "discarded transients (grey)", fontsize=9)
+    fig.suptitle(
+        f"{Path(rec.path).name if rec.path else 'arrays'}"
+        f"{' (' + rec.model + ')' if rec.model else ''}: segments (dashed), "
+        "discarded transients (grey)",
+        fontsize=9,
+    )
     return _save(fig, out, "timeseries.png")
 
 
 def _mark_slips(ax, segments, t: np.ndarray, v: np.ndarray, limit: int = 5000) -> None:
     """Red triangles at the detected slips (at most ``limit`` of them, evenly picked)."""
-    times = np.concatenate([seg.slips.times for seg in segments if seg.slips is not None]
-                           or [np.empty(0)])
+    times = np.concatenate(
+        [seg.slips.times for seg in segments if seg.slips is not None] or [np.empty(0)]
+    )
     if times.size == 0 or t.size == 0:
         return
     if times.size > limit:
@@ -129,11 +154,19 @@ def _traction(seg: Segment, out: Path, plt) -> str | None:
     if sl is not None and sl.count:
         k = sl.times >= t[m][0]
         i = np.clip(np.searchsorted(t, sl.times[k]) - 1, 0, t.size - 1)
-        ax.plot(sl.times[k], v[i], "v", color="C3", ms=5, label=f"slips ({sl.count} in the "
-                f"segment, {sl.frequency_hz:.3g} Hz)")
-        ax.set_title(f"segment {seg.index}: traction, load-and-fail slips marked (mean peak "
-                     f"{sl.mean_peak * 1e12:.3g} pN, mean drop {sl.mean_drop * 1e12:.3g} pN)",
-                     fontsize=9)
+        ax.plot(
+            sl.times[k],
+            v[i],
+            "v",
+            color="C3",
+            ms=5,
+            label=f"slips ({sl.count} in the segment, {sl.frequency_hz:.3g} Hz)",
+        )
+        ax.set_title(
+            f"segment {seg.index}: traction, load-and-fail slips marked (mean peak "
+            f"{sl.mean_peak * 1e12:.3g} pN, mean drop {sl.mean_drop * 1e12:.3g} pN)",
+            fontsize=9,
+        )
     else:
         ax.set_title(f"segment {seg.index}: traction (no slips detected)", fontsize=9)
     ax.set_xlabel("t [s from the start of the recording]")
@@ -181,13 +214,33 @@ def _spectrum(seg: Segment, out: Path, plt) -> str | None:
     pred = seg.predicted or {}
     lc = pred.get("limit_cycle")
     if lc:
-        ax.axvline(lc["frequency_hz"], color="C1", ls="--", lw=1.2,
-                   label=f"mean-field limit cycle {lc['frequency_hz']:.3g} Hz")
+        ax.axvline(
+            lc["frequency_hz"],
+            color="C1",
+            ls="--",
+            lw=1.2,
+            label=f"mean-field limit cycle {lc['frequency_hz']:.3g} Hz",
+        )
     if pred.get("oscillation_frequency_hz"):
-        ax.axvline(pred["oscillation_frequency_hz"], color="C2", ls=":", lw=1.2,
-                   label=f"linear (Im λ) {pred['oscillation_frequency_hz']:.3g} Hz")
-    fmax = max([v for v in (st.frequency_hz if st else None, (lc or {}).get("frequency_hz"),
-                            pred.get("oscillation_frequency_hz")) if v] or [10.0])
+        ax.axvline(
+            pred["oscillation_frequency_hz"],
+            color="C2",
+            ls=":",
+            lw=1.2,
+            label=f"linear (Im λ) {pred['oscillation_frequency_hz']:.3g} Hz",
+        )
+    fmax = max(
+        [
+            v
+            for v in (
+                st.frequency_hz if st else None,
+                (lc or {}).get("frequency_hz"),
+                pred.get("oscillation_frequency_hz"),
+            )
+            if v
+        ]
+        or [10.0]
+    )
     ax.set_xlim(0, min(f[-1], max(5 * fmax, 5.0)))
     ax.set_xlabel("f [Hz]")
     ax.set_ylabel("PSD of x_c [nm²/Hz]")
@@ -240,20 +293,33 @@ def _phase_diagrams(a: Analysis, out: Path, plt, notes: list[str]) -> list[str]:
         pop = _population_grid(p, nc_max, vu_max, notes)
         if pop is not None:
             plots.draw_population_boundaries(ax, pop[1] * 1e6, pop[0], pop[2])
-            title = ("segments on the N_c - v_u plane: the paper's phases (colours), the "
-                     "population theory's (magenta)")
+            title = (
+                "segments on the N_c - v_u plane: the paper's phases (colours), the "
+                "population theory's (magenta)"
+            )
         for seg in segs:
-            ax.plot(seg.parameters["v_u"] * 1e6, seg.parameters["N_c"], "o", ms=7, mfc="w",
-                    mec="k", mew=1.5)
-            ax.annotate(f"{seg.index}: {seg.observed_class or '?'}",
-                        (seg.parameters["v_u"] * 1e6, seg.parameters["N_c"]), xytext=(6, 4),
-                        textcoords="offset points", color="k", fontsize=8,
-                        bbox=dict(boxstyle="round,pad=0.2", fc="w", ec="none", alpha=0.8))
+            ax.plot(
+                seg.parameters["v_u"] * 1e6,
+                seg.parameters["N_c"],
+                "o",
+                ms=7,
+                mfc="w",
+                mec="k",
+                mew=1.5,
+            )
+            ax.annotate(
+                f"{seg.index}: {seg.observed_class or '?'}",
+                (seg.parameters["v_u"] * 1e6, seg.parameters["N_c"]),
+                xytext=(6, 4),
+                textcoords="offset points",
+                color="k",
+                fontsize=8,
+                bbox=dict(boxstyle="round,pad=0.2", fc="w", ec="none", alpha=0.8),
+            )
         ax.set_xlabel("v_u [µm/s]")
         ax.set_ylabel("N_c")
         ax.set_title(title, fontsize=8)
-        names.append(_save(fig, out, "phase_diagram.png" if gi == 0
-                           else f"phase_diagram_{gi}.png"))
+        names.append(_save(fig, out, "phase_diagram.png" if gi == 0 else f"phase_diagram_{gi}.png"))
     return names
 
 
@@ -261,8 +327,9 @@ def _phase_diagrams(a: Analysis, out: Path, plt, notes: list[str]) -> list[str]:
 POPULATION_GRID = 12
 
 
-def _population_grid(p: Params, nc_max: float, vu_max: float,
-                     notes: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def _population_grid(
+    p: Params, nc_max: float, vu_max: float, notes: list[str]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """(N_c, v_u [m/s], phase codes) of the population theory on a small grid (cached, also
     on disk), or None -- with the reason in ``notes`` -- when the theory is missing or
     provides no grid function (the hook: ``population_phase_grid``)."""

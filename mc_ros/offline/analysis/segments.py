@@ -39,8 +39,9 @@ def segment_bounds(rec: Recording) -> list[dict]:
     and at every ``~/reset`` (the simulation restarts from its initial state)."""
     end = rec.duration
     current = dict(rec.start_parameters)
-    segs: list[dict[str, Any]] = [{"start": 0.0, "end": end, "parameters": dict(current), "changed": {},
-             "reset": False}]
+    segs: list[dict[str, Any]] = [
+        {"start": 0.0, "end": end, "parameters": dict(current), "changed": {}, "reset": False}
+    ]
     first_t = min((float(s.t[0]) for s in rec.signals.values() if len(s)), default=0.0)
     events = [(ch.t, 1, ch) for ch in rec.changes] + [(float(t), 0, None) for t in rec.resets]
     for t, _, ch in sorted(events, key=lambda e: (e[0], e[1])):
@@ -59,9 +60,15 @@ def segment_bounds(rec: Recording) -> list[dict]:
         if t > end:
             continue  # after the last sample: nothing to analyse
         last["end"] = t
-        segs.append({"start": t, "end": end, "parameters": dict(current),
-                     "changed": {} if ch is None else {ch.name: ch.value},
-                     "reset": ch is None})
+        segs.append(
+            {
+                "start": t,
+                "end": end,
+                "parameters": dict(current),
+                "changed": {} if ch is None else {ch.name: ch.value},
+                "reset": ch is None,
+            }
+        )
     return segs
 
 
@@ -114,8 +121,10 @@ class Segment:
         signals = {r: self.stats[r].public() if r in self.stats else None for r in ROLES}
         pred = None
         if self.predicted is not None:
-            pred = {k: self.predicted.get(k) for k in (
-                "phase", "hopf_distance_v_u", "oscillation_frequency_hz", "limit_cycle")}
+            pred = {
+                k: self.predicted.get(k)
+                for k in ("phase", "hopf_distance_v_u", "oscillation_frequency_hz", "limit_cycle")
+            }
             pred.update({k: v for k, v in self.predicted.items() if k not in pred})
         return {
             "index": self.index,
@@ -127,9 +136,12 @@ class Segment:
             "transient_s": self.transient_s,
             "analysed_from": self.analysed_from,
             "samples": self.samples,
-            "observed": {"class": self.observed_class, "signals": signals,
-                         "evidence": self.evidence,
-                         "slips": self.slips.public() if self.slips is not None else None},
+            "observed": {
+                "class": self.observed_class,
+                "signals": signals,
+                "evidence": self.evidence,
+                "slips": self.slips.public() if self.slips is not None else None,
+            },
             "predicted": pred,
             "agrees": self.agrees,
             "agreement": self.agreement,
@@ -156,23 +168,34 @@ class Analysis:
     def to_json(self) -> dict:
         """The ``mc_analyze --json`` document (JSON-safe: non-finite numbers are null)."""
         rec = self.recording
-        return _clean({
-            "segments": [s.to_json() for s in self.segments],
-            "recording": {
-                "path": rec.path, "model": rec.model, "seed": rec.seed,
-                "duration_s": rec.duration, "messages": rec.messages,
-                "time_origin_ns": rec.origin_ns, "topics": rec.topics,
-                "missing_topics": rec.missing_roles, "unknown_topics": rec.unknown_topics,
-                "truncated": rec.truncated, "recovery": rec.recovery,
-                "bytes_lost": rec.bytes_lost, "ignored_parameter_events": rec.ignored_changes,
-            },
-            "parameter_source": rec.parameter_source,
-            "rule": self.rule.to_json(),
-            "ensemble": dict(self.ensemble),
-            "population_theory": {"module": _population.MODULE,
-                                  "available": _population.available()[0]},
-            "warnings": list(self.warnings),
-        })
+        return _clean(
+            {
+                "segments": [s.to_json() for s in self.segments],
+                "recording": {
+                    "path": rec.path,
+                    "model": rec.model,
+                    "seed": rec.seed,
+                    "duration_s": rec.duration,
+                    "messages": rec.messages,
+                    "time_origin_ns": rec.origin_ns,
+                    "topics": rec.topics,
+                    "missing_topics": rec.missing_roles,
+                    "unknown_topics": rec.unknown_topics,
+                    "truncated": rec.truncated,
+                    "recovery": rec.recovery,
+                    "bytes_lost": rec.bytes_lost,
+                    "ignored_parameter_events": rec.ignored_changes,
+                },
+                "parameter_source": rec.parameter_source,
+                "rule": self.rule.to_json(),
+                "ensemble": dict(self.ensemble),
+                "population_theory": {
+                    "module": _population.MODULE,
+                    "available": _population.available()[0],
+                },
+                "warnings": list(self.warnings),
+            }
+        )
 
 
 def _clean(o):
@@ -191,10 +214,18 @@ def _clean(o):
     return o
 
 
-def analyze(source: Recording | str, *, rule: Rule | None = None, predict_: bool = True,
-            limit_cycle: bool = True, keep_data: bool = False, ensemble: bool = True,
-            ensemble_budget_s: float = _ensemble.DEFAULT_BUDGET_S,
-            ensemble_runs: int = _ensemble.DEFAULT_RUNS, **load_options) -> Analysis:
+def analyze(
+    source: Recording | str,
+    *,
+    rule: Rule | None = None,
+    predict_: bool = True,
+    limit_cycle: bool = True,
+    keep_data: bool = False,
+    ensemble: bool = True,
+    ensemble_budget_s: float = _ensemble.DEFAULT_BUDGET_S,
+    ensemble_runs: int = _ensemble.DEFAULT_RUNS,
+    **load_options,
+) -> Analysis:
     """Analyse a recording (a :class:`Recording` or a path, loaded with ``load_options``).
 
     ``predict_=False`` skips the predictions (observed statistics only); ``limit_cycle=False``
@@ -209,8 +240,11 @@ def analyze(source: Recording | str, *, rule: Rule | None = None, predict_: bool
     warnings = list(rec.warnings)
     for note in rec.ignored_changes:
         warnings.append(note)
-    background = (limit_cycles_in_background(b["parameters"] for b in bounds)
-                  if predict_ and limit_cycle else contextlib.nullcontext())
+    background = (
+        limit_cycles_in_background(b["parameters"] for b in bounds)
+        if predict_ and limit_cycle
+        else contextlib.nullcontext()
+    )
     with background:
         segments = _segments(rec, bounds, rule, predict_, warnings)
     budget = _ensemble.Budget(ensemble_budget_s) if predict_ and ensemble else None
@@ -218,71 +252,111 @@ def analyze(source: Recording | str, *, rule: Rule | None = None, predict_: bool
         if predict_:
             p = Params.from_mapping(seg.parameters, ignore=())
             seg.predicted = predict(p, limit_cycle=limit_cycle)
-            seg.agrees, seg.agreement = agreement(seg.observed_class, seg.stats,
-                                                  seg.predicted, rec.model, rule, seg.evidence)
+            seg.agrees, seg.agreement = agreement(
+                seg.observed_class, seg.stats, seg.predicted, rec.model, rule, seg.evidence
+            )
             if budget is not None:
-                _stochastic(seg, rec, rule, budget, len(segments) - i, ensemble_runs,
-                            warnings)
+                _stochastic(seg, rec, rule, budget, len(segments) - i, ensemble_runs, warnings)
             else:
-                seg.agreement_stochastic = {"class": None, "frequency": None,
-                                            "expected": None,
-                                            "note": "stochastic ensemble off (--no-ensemble)"}
+                seg.agreement_stochastic = {
+                    "class": None,
+                    "frequency": None,
+                    "expected": None,
+                    "note": "stochastic ensemble off (--no-ensemble)",
+                }
             _population_theory(seg, p)
         else:
             seg.agreement_population = seg.agreement_stochastic = {
-                "class": None, "frequency": None, "expected": None,
-                "note": "no prediction (--no-predict)"}
+                "class": None,
+                "frequency": None,
+                "expected": None,
+                "note": "no prediction (--no-predict)",
+            }
         if not keep_data:
             seg.data = {}
     a = Analysis(recording=rec, segments=segments, rule=rule, warnings=warnings)
     if budget is not None:
-        a.ensemble = {"enabled": True, "budget_s": budget.seconds, "wall_time_s": budget.used,
-                      "kernel_load_s": budget.kernel_load_s, "complete": not budget.exhausted,
-                      "runs_per_segment": ensemble_runs}
+        a.ensemble = {
+            "enabled": True,
+            "budget_s": budget.seconds,
+            "wall_time_s": budget.used,
+            "kernel_load_s": budget.kernel_load_s,
+            "complete": not budget.exhausted,
+            "runs_per_segment": ensemble_runs,
+        }
         if budget.exhausted:
-            warnings.append(f"stochastic ensemble: the budget of {budget.seconds:g} s ran out; "
-                            "the finished runs are reported (see each segment's "
-                            "predicted_stochastic.runs_finished; --ensemble-budget)")
+            warnings.append(
+                f"stochastic ensemble: the budget of {budget.seconds:g} s ran out; "
+                "the finished runs are reported (see each segment's "
+                "predicted_stochastic.runs_finished; --ensemble-budget)"
+            )
     return a
 
 
-def _stochastic(seg: Segment, rec: Recording, rule: Rule, budget: _ensemble.Budget,
-                left: int, runs: int, warnings: list[str]) -> None:
+def _stochastic(
+    seg: Segment,
+    rec: Recording,
+    rule: Rule,
+    budget: _ensemble.Budget,
+    left: int,
+    runs: int,
+    warnings: list[str],
+) -> None:
     """The segment's stochastic ensemble and its agreement, within its share of ``budget``
     (what is left over the ``left`` segments still to do)."""
     from mc_ros.core.params import ParameterError
 
     t = seg.data.get("t")
     # the runs are sampled as the recording was (its stamps; 0.004999999999 is 0.005 s)
-    dt = (float(f"{float(np.median(np.diff(t))):.9g}") if t is not None and t.size > 1
-          else rec.sample_period)
+    dt = (
+        float(f"{float(np.median(np.diff(t))):.9g}")
+        if t is not None and t.size > 1
+        else rec.sample_period
+    )
     if not dt or not dt > 0:
-        seg.agreement_stochastic = {"class": None, "frequency": None, "expected": None,
-                                    "note": "no sample period to run the kernel at"}
+        seg.agreement_stochastic = {
+            "class": None,
+            "frequency": None,
+            "expected": None,
+            "note": "no sample period to run the kernel at",
+        }
         return
     budget.warm_up()
     try:
         seg.predicted_stochastic = _ensemble.predict_stochastic(
-            seg, rule, budget, budget.left / max(1, left), runs=runs, sample_period=dt,
-            recording_seed=rec.seed)
+            seg,
+            rule,
+            budget,
+            budget.left / max(1, left),
+            runs=runs,
+            sample_period=dt,
+            recording_seed=rec.seed,
+        )
     except ParameterError as exc:
-        seg.agreement_stochastic = {"class": None, "frequency": None, "expected": None,
-                                    "note": f"the stochastic kernel cannot run here: {exc}"}
+        seg.agreement_stochastic = {
+            "class": None,
+            "frequency": None,
+            "expected": None,
+            "note": f"the stochastic kernel cannot run here: {exc}",
+        }
         warnings.append(f"segment {seg.index}: no stochastic ensemble ({exc})")
         return
     seg.agrees_stochastic, seg.agreement_stochastic = _ensemble.agreement_stochastic(
-        seg, seg.predicted_stochastic)
+        seg, seg.predicted_stochastic
+    )
 
 
 def _population_theory(seg: Segment, p: Params) -> None:
     """The segment's population-theory prediction and its agreement."""
     seg.predicted_population, problem = _population.predict_population(p)
     seg.agrees_population, seg.agreement_population = _population.agreement_population(
-        seg, seg.predicted_population, problem, seg.predicted_stochastic)
+        seg, seg.predicted_population, problem, seg.predicted_stochastic
+    )
 
 
-def _segments(rec: Recording, bounds: list[dict], rule: Rule, predict_: bool,
-              warnings: list[str]) -> list[Segment]:
+def _segments(
+    rec: Recording, bounds: list[dict], rule: Rule, predict_: bool, warnings: list[str]
+) -> list[Segment]:
     """The segments of ``bounds``: statistics, class and (linear) prediction of each."""
     segments: list[Segment] = []
     for i, b in enumerate(bounds):
@@ -301,22 +375,47 @@ def _segments(rec: Recording, bounds: list[dict], rule: Rule, predict_: bool,
         agrees, agreed = agreement(cls, stats, pred, rec.model, rule, ev)
         n = int(sel["t"].size)
         if cls is None and ev.get("inconclusive"):
-            warnings.append(f"segment {i} ({b['start']:.3f}-{b['end']:.3f} s) not classified: "
-                            f"{ev.get('reason')}")
+            warnings.append(
+                f"segment {i} ({b['start']:.3f}-{b['end']:.3f} s) not classified: "
+                f"{ev.get('reason')}"
+            )
         elif cls is None:
-            warnings.append(f"segment {i} ({b['start']:.3f}-{b['end']:.3f} s): {n} samples "
-                            "after the transient, too few to classify")
-        seg = Segment(index=i, start=float(b["start"]), end=float(b["end"]),
-                      parameters=b["parameters"], changed=b["changed"], transient_s=tr,
-                      analysed_from=t_from, samples=n, observed_class=cls, stats=stats,
-                      evidence=ev, predicted=pred, agrees=agrees, agreement=agreed,
-                      data=sel, reset=bool(b.get("reset")), slips=slips)
+            warnings.append(
+                f"segment {i} ({b['start']:.3f}-{b['end']:.3f} s): {n} samples "
+                "after the transient, too few to classify"
+            )
+        seg = Segment(
+            index=i,
+            start=float(b["start"]),
+            end=float(b["end"]),
+            parameters=b["parameters"],
+            changed=b["changed"],
+            transient_s=tr,
+            analysed_from=t_from,
+            samples=n,
+            observed_class=cls,
+            stats=stats,
+            evidence=ev,
+            predicted=pred,
+            agrees=agrees,
+            agreement=agreed,
+            data=sel,
+            reset=bool(b.get("reset")),
+            slips=slips,
+        )
         segments.append(seg)
     return segments
 
 
-def _slips(rec: Recording, sel: dict[str, Any], t_from: float, end: float, last: bool,
-           params: dict[str, float], rule: Rule) -> Slips | None:
+def _slips(
+    rec: Recording,
+    sel: dict[str, Any],
+    t_from: float,
+    end: float,
+    last: bool,
+    params: dict[str, float],
+    rule: Rule,
+) -> Slips | None:
     """The slips of the analysed stretch: of the traction on its own stamps, else of
     kappa_c n_c x_c (:func:`~mc_ros.offline.analysis.classify.segment_slips`)."""
     s = rec.signals.get("traction")
@@ -332,8 +431,9 @@ def _in_segment(t: np.ndarray, t_from: float, end: float, last: bool) -> np.ndar
     return (t >= t_from) & ((t <= end) if last else (t < end))
 
 
-def _select(rec: Recording, t_from: float, end: float,
-            last: bool) -> tuple[dict[str, SignalStats], dict[str, Any]]:
+def _select(
+    rec: Recording, t_from: float, end: float, last: bool
+) -> tuple[dict[str, SignalStats], dict[str, Any]]:
     """(statistics of each analysed role, analysed arrays: ``t`` of x_c and every role)."""
     stats: dict[str, SignalStats] = {}
     sel: dict[str, Any] = {}
@@ -347,8 +447,9 @@ def _select(rec: Recording, t_from: float, end: float,
     return stats, sel
 
 
-def _force_inputs(rec: Recording, sel: dict[str, Any], t_from: float, end: float,
-                  last: bool) -> dict[str, np.ndarray] | None:
+def _force_inputs(
+    rec: Recording, sel: dict[str, Any], t_from: float, end: float, last: bool
+) -> dict[str, np.ndarray] | None:
     """The force-balance inputs (traction, n_m, y) on x_c's samples (interpolated when their
     stamps differ), only where all three were recorded (a truncated topic ends early); None
     without them or with fewer than 2 such samples."""
@@ -358,8 +459,11 @@ def _force_inputs(rec: Recording, sel: dict[str, Any], t_from: float, end: float
     force = {}
     for role in ("traction", "n_m", "y"):
         s = rec.signals[role]
-        same = sel[role].size == sel["t"].size and s.t.size and np.array_equal(
-            s.t[_in_segment(s.t, t_from, end, last)], sel["t"])
+        same = (
+            sel[role].size == sel["t"].size
+            and s.t.size
+            and np.array_equal(s.t[_in_segment(s.t, t_from, end, last)], sel["t"])
+        )
         if same:
             force[role] = sel[role]
         elif s.t.size:

@@ -46,8 +46,15 @@ import numpy as np
 
 __all__ = ["SignalStats", "signal_stats", "uniform", "welch_psd", "PUBLIC_KEYS"]
 
-PUBLIC_KEYS = ("mean", "std", "frequency_hz", "prominence", "amplitude", "decay_time_s",
-               "drift_per_s")
+PUBLIC_KEYS = (
+    "mean",
+    "std",
+    "frequency_hz",
+    "prominence",
+    "amplitude",
+    "decay_time_s",
+    "drift_per_s",
+)
 _NPERSEG_MIN, _NPERSEG_MAX = 256, 16384
 #: lag of the coherence measure, in periods of the dominant frequency
 COHERENCE_PERIODS = 5
@@ -124,7 +131,7 @@ def uniform(t: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, float
         starts = np.concatenate([[0], cut])
         ends = np.concatenate([cut, [t.size]])
         j = int(np.argmax(ends - starts))
-        t, v = t[starts[j]:ends[j]], v[starts[j]:ends[j]]
+        t, v = t[starts[j] : ends[j]], v[starts[j] : ends[j]]
         if t.size < 2:
             return t, v, math.nan, False
         n = int(math.floor((t[-1] - t[0]) / dt)) + 1  # <= 10 (t.size - 1) + 1
@@ -161,7 +168,7 @@ def welch_psd(x: np.ndarray, fs: float, pad: int = 4) -> tuple[np.ndarray, np.nd
         seg = (seg - seg.mean(axis=1, keepdims=True)) * win
         p = np.sum(np.abs(np.fft.rfft(seg, nfft, axis=1)) ** 2, axis=0)
         acc = p if acc is None else acc + p
-    P = acc / (nseg * fs * np.sum(win ** 2))
+    P = acc / (nseg * fs * np.sum(win**2))
     if nfft % 2 == 0:
         P[1:-1] *= 2
     else:
@@ -224,7 +231,7 @@ def _acf_envelope(x: np.ndarray, max_lag: int) -> np.ndarray:
     max_lag = min(max_lag, n - 1)
     nfft = next_fast_len(n + max_lag + 1, real=True)
     F = rfft(x, nfft)
-    r = irfft(F.real ** 2 + F.imag ** 2, nfft)[:max_lag + 1]
+    r = irfft(F.real**2 + F.imag**2, nfft)[: max_lag + 1]
     r = r / (n - np.arange(max_lag + 1))
     if not r[0] > 0:
         return np.zeros(max_lag + 1)
@@ -270,7 +277,7 @@ def signal_stats(t: np.ndarray, v: np.ndarray, *, keep_psd: bool = False) -> Sig
         st.psd = (f, P)
     df_bin = fs / nper
     total = float(np.sum(P[1:]))
-    search = (f >= 2 * df_bin)
+    search = f >= 2 * df_bin
     i_peak = None
     if total > 0 and np.count_nonzero(search) >= 3:
         Ps = np.where(search, P, -np.inf)
@@ -344,15 +351,16 @@ def signal_stats(t: np.ndarray, v: np.ndarray, *, keep_psd: bool = False) -> Sig
         # lags to 1.5 x the late window: the Hilbert transform's edge effects stay beyond it
         if hi5 <= n // 2 and per >= 2:
             env = _acf_envelope(b, min(n // 2, int(1.5 * hi5)))
-            early = env[int(round(0.5 * per)):int(round(1.5 * per)) + 1]
-            late = env[int(round((COHERENCE_PERIODS - 0.5) * per)):hi5 + 1]
+            early = env[int(round(0.5 * per)) : int(round(1.5 * per)) + 1]
+            late = env[int(round((COHERENCE_PERIODS - 0.5) * per)) : hi5 + 1]
             if early.size and late.size and np.mean(early) > 0:
                 st.coherence = float(min(np.mean(late) / np.mean(early), 1.0))
     return st
 
 
-def _folded_amplitude(tt: np.ndarray, x: np.ndarray, cycles: np.ndarray, freq: float,
-                      bins: int = 64) -> float:
+def _folded_amplitude(
+    tt: np.ndarray, x: np.ndarray, cycles: np.ndarray, freq: float, bins: int = 64
+) -> float:
     """Half the peak-to-peak range of the median cycle: each cycle (between consecutive
     crossings, lasting 0.7 to 1.3 periods) resampled to ``bins`` phases, median over cycles."""
     period = 1.0 / freq
@@ -378,7 +386,7 @@ def _decay_time(x: np.ndarray, dt: float) -> float | None:
     env = _acf_envelope(x, max_lag)
     # the last fifth of the lags carries the edge effects of the Hilbert transform
     use = max(4, int(0.8 * max_lag))
-    env = env[:use + 1]
+    env = env[: use + 1]
     lags = np.arange(use + 1) * dt
     below = np.nonzero(env < math.exp(-1))[0]
     if below.size:

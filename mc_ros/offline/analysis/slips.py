@@ -24,8 +24,9 @@ n_c is not used: the slip times can be checked against the clutch count independ
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -34,8 +35,15 @@ from mc_ros.offline.analysis.signals import uniform
 __all__ = ["Slips", "detect_slips", "slip_signal", "load_and_fail", "SLIP_KEYS"]
 
 #: The public keys of ``observed.slips`` (magnitudes in N, N/s; times in s).
-SLIP_KEYS = ("count", "frequency_hz", "period_cv", "mean_drop", "mean_peak", "loading_rate",
-             "times")
+SLIP_KEYS = (
+    "count",
+    "frequency_hz",
+    "period_cv",
+    "mean_drop",
+    "mean_peak",
+    "loading_rate",
+    "times",
+)
 
 
 @dataclass
@@ -68,13 +76,18 @@ class Slips:
 
     def evidence(self) -> dict:
         """The slip numbers the classification used (for ``observed.evidence``)."""
-        return {"slips": self.count, "slip_rising_fraction": self.rising_fraction,
-                "slip_asymmetry": self.asymmetry, "sawtooth_r2": self.sawtooth_r2,
-                "slip_signal": self.signal}
+        return {
+            "slips": self.count,
+            "slip_rising_fraction": self.rising_fraction,
+            "slip_asymmetry": self.asymmetry,
+            "sawtooth_r2": self.sawtooth_r2,
+            "slip_signal": self.signal,
+        }
 
 
-def slip_signal(sel: Mapping[str, Any], params: Mapping[str, float]) -> tuple[str, np.ndarray,
-                                                                               np.ndarray] | None:
+def slip_signal(
+    sel: Mapping[str, Any], params: Mapping[str, float]
+) -> tuple[str, np.ndarray, np.ndarray] | None:
     """(name, t [s], traction [N]) of an analysed stretch: the traction topic, else
     kappa_c n_c x_c (the same quantity in both simulators) when n_c was recorded on x_c's
     stamps; None without either."""
@@ -133,8 +146,9 @@ def _events(d: np.ndarray, med: float, s: float, rule, dt: float) -> np.ndarray:
     first = starts[new]
     last = ends[np.concatenate([np.flatnonzero(new)[1:] - 1, [ends.size - 1]])]
     # the largest single drop within each event: its time is the slip's time
-    big = np.array([i0 + int(np.argmin(d[i0:i1 + 1])) for i0, i1 in zip(first, last)],
-                   dtype=np.int64)
+    big = np.array(
+        [i0 + int(np.argmin(d[i0 : i1 + 1])) for i0, i1 in zip(first, last)], dtype=np.int64
+    )
     return np.stack([first, last, big], axis=1)
 
 
@@ -172,7 +186,7 @@ def _ramps_r2(t: np.ndarray, L: np.ndarray, i0: np.ndarray, i1: np.ndarray) -> f
     keep = np.ones(L.size, dtype=bool)
     lab = np.zeros(L.size, dtype=np.int64)
     for a, b in zip(i0, i1):
-        keep[a + 1:b + 1] = False  # samples inside a fall
+        keep[a + 1 : b + 1] = False  # samples inside a fall
     lab[i1 + 1] = 1
     lab = np.cumsum(lab)[keep]
     x, y = t[keep] - t[0], L[keep]
@@ -184,7 +198,11 @@ def _ramps_r2(t: np.ndarray, L: np.ndarray, i0: np.ndarray, i1: np.ndarray) -> f
     k = lab.max() + 1
     cnt = np.bincount(lab, minlength=k).astype(float)
     sx, sy = np.bincount(lab, x, k), np.bincount(lab, y, k)
-    sxx, sxy, syy = np.bincount(lab, x * x, k), np.bincount(lab, x * y, k), np.bincount(lab, y * y, k)
+    sxx, sxy, syy = (
+        np.bincount(lab, x * x, k),
+        np.bincount(lab, x * y, k),
+        np.bincount(lab, y * y, k),
+    )
     with np.errstate(invalid="ignore", divide="ignore"):
         vxx = sxx - sx * sx / cnt
         vxy = sxy - sx * sy / cnt
@@ -204,24 +222,32 @@ def load_and_fail(sl: Slips | None, rule) -> tuple[bool, str]:
     if sl.count < rule.min_slips:
         return False, f"{sl.count} slips (< {rule.min_slips})"
     checks = [
-        (sl.rising_fraction is not None and sl.rising_fraction >= rule.slip_min_rising,
-         f"the load rises between slips in {_pct(sl.rising_fraction)} of the intervals "
-         f"(< {_pct(rule.slip_min_rising)})"),
-        (sl.asymmetry is not None and sl.asymmetry <= rule.slip_max_asymmetry,
-         f"the falls last {_g(sl.asymmetry)} of the intervals (> {rule.slip_max_asymmetry:g})"),
-        (sl.sawtooth_r2 is not None and sl.sawtooth_r2 >= rule.sawtooth_min_r2,
-         f"ramps between the slips explain {_pct(sl.sawtooth_r2)} of the variance "
-         f"(< {_pct(rule.sawtooth_min_r2)})"),
+        (
+            sl.rising_fraction is not None and sl.rising_fraction >= rule.slip_min_rising,
+            f"the load rises between slips in {_pct(sl.rising_fraction)} of the intervals "
+            f"(< {_pct(rule.slip_min_rising)})",
+        ),
+        (
+            sl.asymmetry is not None and sl.asymmetry <= rule.slip_max_asymmetry,
+            f"the falls last {_g(sl.asymmetry)} of the intervals (> {rule.slip_max_asymmetry:g})",
+        ),
+        (
+            sl.sawtooth_r2 is not None and sl.sawtooth_r2 >= rule.sawtooth_min_r2,
+            f"ramps between the slips explain {_pct(sl.sawtooth_r2)} of the variance "
+            f"(< {_pct(rule.sawtooth_min_r2)})",
+        ),
     ]
     for ok, why in checks:
         if not ok:
             return False, f"{sl.count} slips, but {why}"
-    return True, (f"load and fail: {sl.count} slips ({_g3(sl.frequency_hz)} Hz); |traction| "
-                  f"loads at {_g3(sl.loading_rate, 1e12)} pN/s to {_g3(sl.mean_peak, 1e12)} pN "
-                  f"and drops by {_g3(sl.mean_drop, 1e12)} pN in "
-                  f"{1e3 * float(np.median(sl.fall_times)):.3g} ms (fall / interval "
-                  f"{_g(sl.asymmetry)}); ramps between the slips explain "
-                  f"{_pct(sl.sawtooth_r2)} of the variance")
+    return True, (
+        f"load and fail: {sl.count} slips ({_g3(sl.frequency_hz)} Hz); |traction| "
+        f"loads at {_g3(sl.loading_rate, 1e12)} pN/s to {_g3(sl.mean_peak, 1e12)} pN "
+        f"and drops by {_g3(sl.mean_drop, 1e12)} pN in "
+        f"{1e3 * float(np.median(sl.fall_times)):.3g} ms (fall / interval "
+        f"{_g(sl.asymmetry)}); ramps between the slips explain "
+        f"{_pct(sl.sawtooth_r2)} of the variance"
+    )
 
 
 def _pct(v: float | None) -> str:

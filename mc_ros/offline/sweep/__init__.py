@@ -14,5 +14,4 @@ command line). Dask, xarray and zarr are imported only when a sweep runs.
 from mc_ros.offline.sweep.grid import Axis, Grid, derive_seed, parse_axis
 from mc_ros.offline.sweep.run import PointSpec, Result, RunSpec, compute
 
-__all__ = ["Axis", "Grid", "parse_axis", "derive_seed", "RunSpec", "PointSpec", "Result",
-           "compute"]
+__all__ = ["Axis", "Grid", "parse_axis", "derive_seed", "RunSpec", "PointSpec", "Result", "compute"]

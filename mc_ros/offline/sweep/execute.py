@@ -23,8 +23,14 @@ from dataclasses import dataclass, field
 
 from mc_ros.offline.sweep.run import PointSpec, Result, RunSpec, compute
 
-__all__ = ["SchedulerError", "Outcome", "run_in_process", "dask_client", "run_on_dask",
-           "DEFAULT_DASHBOARD"]
+__all__ = [
+    "SchedulerError",
+    "Outcome",
+    "run_in_process",
+    "dask_client",
+    "run_on_dask",
+    "DEFAULT_DASHBOARD",
+]
 
 #: the local cluster's dashboard (bokeh) address: loopback; another free port if it is taken
 DEFAULT_DASHBOARD = "127.0.0.1:8787"
@@ -46,13 +52,17 @@ class Outcome:
 
 
 def _failure(task: Task, exc: BaseException) -> str:
-    what = f"run {task.index} (seed {task.seed})" if isinstance(task, RunSpec) else \
-        f"predictions at {task.index}"
+    what = (
+        f"run {task.index} (seed {task.seed})"
+        if isinstance(task, RunSpec)
+        else f"predictions at {task.index}"
+    )
     return f"{what}: {type(exc).__name__}: {exc}"
 
 
-def run_in_process(tasks: Sequence[Task], on_results: OnResults,
-                   progress: Callable[[int], None]) -> Outcome:
+def run_in_process(
+    tasks: Sequence[Task], on_results: OnResults, progress: Callable[[int], None]
+) -> Outcome:
     """Compute the tasks one by one in this process (no Dask)."""
     out = Outcome()
     for task in tasks:
@@ -69,8 +79,9 @@ def run_in_process(tasks: Sequence[Task], on_results: OnResults,
 
 
 @contextlib.contextmanager
-def dask_client(scheduler: str | None, *, workers: int, dashboard_address: str | None,
-                connect_timeout_s: float) -> Iterator[object]:
+def dask_client(
+    scheduler: str | None, *, workers: int, dashboard_address: str | None, connect_timeout_s: float
+) -> Iterator[object]:
     """A connected :class:`dask.distributed.Client`: of a new LocalCluster on 127.0.0.1
     (``scheduler`` None) or of the scheduler at ``scheduler``. Closed (the local cluster shut
     down) on exit."""
@@ -80,19 +91,27 @@ def dask_client(scheduler: str | None, *, workers: int, dashboard_address: str |
     try:
         if scheduler is None:
             try:
-                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       host="127.0.0.1", dashboard_address=dashboard_address,
-                                       silence_logs=logging.ERROR)
+                cluster = LocalCluster(
+                    n_workers=workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=dashboard_address,
+                    silence_logs=logging.ERROR,
+                )
             except Exception as exc:  # noqa: BLE001 - one line, not a traceback
-                raise SchedulerError(f"cannot start a local Dask cluster: "
-                                     f"{type(exc).__name__}: {exc}") from None
+                raise SchedulerError(
+                    f"cannot start a local Dask cluster: {type(exc).__name__}: {exc}"
+                ) from None
             client = Client(cluster, timeout=connect_timeout_s)
         else:
             try:
                 client = Client(scheduler, timeout=connect_timeout_s)
             except (OSError, TimeoutError) as exc:
-                raise SchedulerError(f"--scheduler {scheduler}: cannot connect within "
-                                     f"{connect_timeout_s:g} s ({exc})") from None
+                raise SchedulerError(
+                    f"--scheduler {scheduler}: cannot connect within "
+                    f"{connect_timeout_s:g} s ({exc})"
+                ) from None
             except ValueError as exc:
                 raise SchedulerError(f"--scheduler {scheduler!r}: {exc}") from None
     except BaseException:
@@ -114,8 +133,9 @@ def _key(task: Task, token: str) -> str:
     return f"mc_sweep-{kind}-{'-'.join(map(str, task.index))}-{token}"
 
 
-def run_on_dask(client, tasks: Sequence[Task], on_results: OnResults,
-                progress: Callable[[int], None]) -> Outcome:
+def run_on_dask(
+    client, tasks: Sequence[Task], on_results: OnResults, progress: Callable[[int], None]
+) -> Outcome:
     """Submit ``tasks`` to ``client``'s cluster; hand each batch of completed results to
     ``on_results`` as it arrives (futures are released once handled)."""
     from dask.distributed import as_completed
@@ -124,8 +144,7 @@ def run_on_dask(client, tasks: Sequence[Task], on_results: OnResults,
     if not tasks:
         return out
     token = uuid.uuid4().hex[:8]
-    futures = client.map(compute, list(tasks), key=[_key(t, token) for t in tasks],
-                         pure=False)
+    futures = client.map(compute, list(tasks), key=[_key(t, token) for t in tasks], pure=False)
     by_key = {f.key: t for f, t in zip(futures, tasks)}
     pending = as_completed(futures)
     del futures  # as_completed holds them; each is dropped once handled

@@ -42,8 +42,7 @@ class Axis:
     log: bool = False  #: log-spaced (the plot uses a log axis)
 
     def to_json(self) -> dict:
-        return {"name": self.name, "values": list(self.values), "spec": self.spec,
-                "log": self.log}
+        return {"name": self.name, "values": list(self.values), "spec": self.spec, "log": self.log}
 
 
 def _number(text: str, item: str) -> float:
@@ -59,8 +58,9 @@ def _number(text: str, item: str) -> float:
 def _range_values(parts: list[str], item: str) -> tuple[list[float], bool]:
     """Values of ``start:stop:count[:log]``."""
     if len(parts) not in (3, 4) or (len(parts) == 4 and parts[3] not in ("log", "lin")):
-        raise ParameterError(f"--grid {item!r}: expected name=start:stop:count[:log] or "
-                             "name=v1,v2,...")
+        raise ParameterError(
+            f"--grid {item!r}: expected name=start:stop:count[:log] or name=v1,v2,..."
+        )
     start, stop = _number(parts[0], item), _number(parts[1], item)
     try:
         n = int(parts[2])
@@ -85,8 +85,9 @@ def integral_count(name: str, value: float, where: str) -> float:
     :class:`ParameterError` naming ``where``."""
     r = round(value)
     if abs(value - r) > COUNT_TOLERANCE * max(1.0, abs(value)):
-        raise ParameterError(f"{where}: {name} = {value!r} is not an integer "
-                             "(counts of molecules must be integral)")
+        raise ParameterError(
+            f"{where}: {name} = {value!r} is not an integer (counts of molecules must be integral)"
+        )
     return float(r)
 
 
@@ -95,11 +96,13 @@ def parse_axis(item: str) -> Axis:
     name, eq, rest = item.partition("=")
     name = name.strip()
     if not eq or not name or not rest.strip():
-        raise ParameterError(f"--grid {item!r}: expected name=start:stop:count[:log] or "
-                             "name=v1,v2,...")
+        raise ParameterError(
+            f"--grid {item!r}: expected name=start:stop:count[:log] or name=v1,v2,..."
+        )
     if name not in PARAM_SPECS:
-        raise ParameterError(f"--grid {item!r}: unknown parameter {name!r}; known: "
-                             f"{', '.join(PARAM_SPECS)}")
+        raise ParameterError(
+            f"--grid {item!r}: unknown parameter {name!r}; known: {', '.join(PARAM_SPECS)}"
+        )
     rest = rest.strip()
     if ":" in rest:
         values, log = _range_values(rest.split(":"), item)
@@ -125,7 +128,7 @@ class Grid:
     axes: tuple[Axis, ...]
 
     @classmethod
-    def parse(cls, items: Sequence[str]) -> "Grid":
+    def parse(cls, items: Sequence[str]) -> Grid:
         axes = tuple(parse_axis(item) for item in items)
         names = [a.name for a in axes]
         for n in names:
@@ -172,9 +175,15 @@ def _canonical(value: float) -> str:
 def derive_seed(base_seed: int, point: dict[str, float], seed_index: int) -> int:
     """The seed of one run, in [0, 2**63): a stable hash of (``base_seed``, the point's
     parameter values, ``seed_index``), independent of the rest of the grid."""
-    text = json.dumps({"seed": int(base_seed), "index": int(seed_index),
-                       "point": {k: _canonical(v) for k, v in sorted(point.items())}},
-                      sort_keys=True, separators=(",", ":"))
+    text = json.dumps(
+        {
+            "seed": int(base_seed),
+            "index": int(seed_index),
+            "point": {k: _canonical(v) for k, v in sorted(point.items())},
+        },
+        sort_keys=True,
+        separators=(",", ":"),
+    )
     digest = hashlib.sha256(text.encode()).digest()
     ss = np.random.SeedSequence(int.from_bytes(digest, "little"))
     return int(ss.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))

@@ -23,9 +23,14 @@ __all__ = ["PlotError", "plot_store", "majority_class", "paper_phases"]
 
 #: fine grid of the paper's boundaries, per axis
 BOUNDARY_POINTS = 160
-CLASS_COLOURS = {"steady": "#4c72b0", "noisy_steady": "#8fb0d9",
-                 "decaying_oscillation": "#55a868", "sustained_oscillation": "#c44e52",
-                 "runaway": "#8172b2", "load_and_fail": "#dd8452"}
+CLASS_COLOURS = {
+    "steady": "#4c72b0",
+    "noisy_steady": "#8fb0d9",
+    "decaying_oscillation": "#55a868",
+    "sustained_oscillation": "#c44e52",
+    "runaway": "#8172b2",
+    "load_and_fail": "#dd8452",
+}
 
 
 class PlotError(Exception):
@@ -41,8 +46,7 @@ def majority_class(codes: np.ndarray) -> np.ndarray:
     return np.where(counts.max(axis=-1) > 0, out, -1)
 
 
-def paper_phases(base: Params, names: tuple[str, str], y: np.ndarray,
-                 x: np.ndarray) -> np.ndarray:
+def paper_phases(base: Params, names: tuple[str, str], y: np.ndarray, x: np.ndarray) -> np.ndarray:
     """The paper's phase codes (index in PHASE_CODES: S SS US U NFP) on the grid y x x."""
     from mc_ros.core.model import phase_grid
 
@@ -54,8 +58,7 @@ def _edges(v: np.ndarray, log: bool) -> np.ndarray:
     """Cell edges around the centres ``v`` (geometric midpoints on a log axis)."""
     v = np.asarray(v, dtype=float)
     if v.size == 1:
-        return np.array([v[0] * 0.9, v[0] * 1.1]) if log else np.array([v[0] - 0.5,
-                                                                         v[0] + 0.5])
+        return np.array([v[0] * 0.9, v[0] * 1.1]) if log else np.array([v[0] - 0.5, v[0] + 0.5])
     w = np.log(v) if log else v
     mid = (w[1:] + w[:-1]) / 2
     e = np.concatenate([[w[0] - (mid[0] - w[0])], mid, [w[-1] + (w[-1] - mid[-1])]])
@@ -64,8 +67,7 @@ def _edges(v: np.ndarray, log: bool) -> np.ndarray:
 
 def _fine(v: np.ndarray, log: bool) -> np.ndarray:
     lo, hi = float(np.min(v)), float(np.max(v))
-    return np.geomspace(lo, hi, BOUNDARY_POINTS) if log else np.linspace(lo, hi,
-                                                                          BOUNDARY_POINTS)
+    return np.geomspace(lo, hi, BOUNDARY_POINTS) if log else np.linspace(lo, hi, BOUNDARY_POINTS)
 
 
 def _boundaries(ax, x, y, code, colour, style, label) -> None:
@@ -73,13 +75,20 @@ def _boundaries(ax, x, y, code, colour, style, label) -> None:
     levels = [c + 0.5 for c in range(len(PHASE_CODES) - 1)]
     X, Y = np.meshgrid(x, y)
     if np.unique(code).size > 1:
-        ax.contour(X, Y, code, levels=levels, colors=colour, linestyles=style,
-                   linewidths=1.4)
+        ax.contour(X, Y, code, levels=levels, colors=colour, linestyles=style, linewidths=1.4)
     ax.plot([], [], color=colour, linestyle=style, label=label)
     for c in np.unique(code):
         ii, jj = np.nonzero(code == c)
-        ax.text(np.median(x[jj]), np.median(y[ii]), PHASE_CODES[int(c)], color=colour,
-                fontsize=9, ha="center", va="center", fontweight="bold")
+        ax.text(
+            np.median(x[jj]),
+            np.median(y[ii]),
+            PHASE_CODES[int(c)],
+            color=colour,
+            fontsize=9,
+            ha="center",
+            va="center",
+            fontweight="bold",
+        )
 
 
 def plot_store(store: str | Path, figure: str | Path | None = None) -> Path:
@@ -97,8 +106,9 @@ def plot_store(store: str | Path, figure: str | Path | None = None) -> Path:
     sweep = ds.attrs.get("sweep") or {}
     axes = sweep.get("grid") or []
     if len(axes) < 2:
-        raise PlotError(f"--plot {str(store)!r}: a map needs two swept parameters, the store "
-                        f"has {len(axes)}")
+        raise PlotError(
+            f"--plot {str(store)!r}: a map needs two swept parameters, the store has {len(axes)}"
+        )
     names = (axes[0]["name"], axes[1]["name"])
     logs = (bool(axes[0].get("log")), bool(axes[1].get("log")))
     fixed = {a["name"]: 0 for a in axes[2:]}
@@ -113,8 +123,10 @@ def _title(ds, axes, fixed) -> str:
     sweep = ds.attrs.get("sweep") or {}
     done = int((ds["computed_by"].values > 0).sum())
     total = int(ds["computed_by"].size)
-    t = (f"{sweep.get('model', '?')} model, {sweep.get('seeds', '?')} seeds x "
-         f"{sweep.get('duration_s', 0):g} s per point; {done}/{total} runs")
+    t = (
+        f"{sweep.get('model', '?')} model, {sweep.get('seeds', '?')} seeds x "
+        f"{sweep.get('duration_s', 0):g} s per point; {done}/{total} runs"
+    )
     if fixed:
         t += "; at " + ", ".join(f"{a['name']} = {a['values'][0]:g}" for a in axes[2:])
     return t
@@ -137,9 +149,11 @@ def _draw(ds, base: Params, names, logs, out: Path, title: str) -> None:
     cls = majority_class(ds["observed_class"].values)
     slips = ds["slip_frequency_hz"].values
     use_slips = bool(np.isfinite(slips).any())
-    freq = np.nanmean(slips if use_slips else ds["frequency_hz"].values, axis=-1) \
-        if np.isfinite(slips if use_slips else ds["frequency_hz"].values).any() else \
-        np.full(cls.shape, np.nan)
+    freq = (
+        np.nanmean(slips if use_slips else ds["frequency_hz"].values, axis=-1)
+        if np.isfinite(slips if use_slips else ds["frequency_hz"].values).any()
+        else np.full(cls.shape, np.nan)
+    )
     yf, xf = _fine(y, logs[0]), _fine(x, logs[1])
     paper = paper_phases(base, names, yf, xf)
     pop = ds["population_phase"].values
@@ -150,23 +164,42 @@ def _draw(ds, base: Params, names, logs, out: Path, title: str) -> None:
     xe, ye = _edges(x, logs[1]), _edges(y, logs[0])
     axs[0].pcolormesh(xe, ye, cls, cmap=cmap, norm=norm)
     present = sorted(set(int(c) for c in np.unique(cls)))
-    handles = [Patch(color=colours[c + 1], label="unclassified" if c < 0 else CLASS_CODES[c])
-               for c in present]
+    handles = [
+        Patch(color=colours[c + 1], label="unclassified" if c < 0 else CLASS_CODES[c])
+        for c in present
+    ]
     with np.errstate(all="ignore"):
         pm = axs[1].pcolormesh(xe, ye, np.ma.masked_invalid(freq), cmap="viridis")
-    fig.colorbar(pm, ax=axs[1], label=("slip frequency" if use_slips else
-                                       "spectral peak of x_c") + " [Hz], mean over seeds")
+    fig.colorbar(
+        pm,
+        ax=axs[1],
+        label=("slip frequency" if use_slips else "spectral peak of x_c")
+        + " [Hz], mean over seeds",
+    )
     for ax in axs:
         _boundaries(ax, xf, yf, paper, "black", "-", "paper (mean-field) phase boundaries")
         if (pop >= 0).any():
-            _boundaries(ax, x, y, np.where(pop >= 0, pop, PHASE_CODES.index("NFP")),
-                        "#d62728", "--", "population model boundaries")
+            _boundaries(
+                ax,
+                x,
+                y,
+                np.where(pop >= 0, pop, PHASE_CODES.index("NFP")),
+                "#d62728",
+                "--",
+                "population model boundaries",
+            )
         ax.set_xscale("log" if logs[1] else "linear")
         ax.set_yscale("log" if logs[0] else "linear")
         ax.set_xlabel(_label(names[1]))
         ax.set_ylabel(_label(names[0]))
-    axs[0].legend(handles=handles + axs[0].get_legend_handles_labels()[0], fontsize=8,
-                  loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3, frameon=False)
+    axs[0].legend(
+        handles=handles + axs[0].get_legend_handles_labels()[0],
+        fontsize=8,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.13),
+        ncol=3,
+        frameon=False,
+    )
     axs[0].set_title("observed class (most frequent over seeds)")
     axs[1].set_title("frequency")
     fig.suptitle(title, fontsize=10)

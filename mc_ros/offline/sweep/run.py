@@ -28,14 +28,29 @@ import numpy as np
 from mc_ros.core.labels import ObservedClass, Phase, TrajectoryKind
 from mc_ros.core.params import Params
 from mc_ros.offline.analysis import (
-    Rule, analyze, predict, recording_from_arrays, transient_duration,
+    Rule,
+    analyze,
+    predict,
+    recording_from_arrays,
+    transient_duration,
 )
 from mc_ros.offline.schedule import run_schedule
 from mc_ros.sim import make_simulator
 
-__all__ = ["RunSpec", "PointSpec", "Result", "compute", "simulate_arrays", "summarise",
-           "population_module", "CLASS_CODES", "PHASE_CODES", "TRAJECTORY_CODES",
-           "SERIES_ROLES", "code_of"]
+__all__ = [
+    "RunSpec",
+    "PointSpec",
+    "Result",
+    "compute",
+    "simulate_arrays",
+    "summarise",
+    "population_module",
+    "CLASS_CODES",
+    "PHASE_CODES",
+    "TRAJECTORY_CODES",
+    "SERIES_ROLES",
+    "code_of",
+]
 
 #: integer codes stored for the names (index in these tuples; -1: none / unclassified)
 CLASS_CODES: tuple[str, ...] = tuple(str(c) for c in ObservedClass)
@@ -129,16 +144,18 @@ class RunSpec:
             arrays = simulate_arrays(self)
             values = summarise(arrays, self)
             series = {r: arrays[r] for r in SERIES_ROLES} if self.keep_series else None
-        return Result("run", self.index, values, series, time.perf_counter() - t0,
-                      time.process_time() - c0)
+        return Result(
+            "run", self.index, values, series, time.perf_counter() - t0, time.process_time() - c0
+        )
 
 
 def simulate_arrays(spec: RunSpec) -> dict[str, np.ndarray]:
     """The run's samples ``{"t", "n_m", "n_c", "x_c", "y", "traction"}``, as mc_simulate
     computes them (same simulator construction, chunks of ~1 s, ``floor(duration / dt)``
     samples)."""
-    sim = make_simulator(spec.model, spec.params, seed=spec.seed,
-                         sample_period=spec.sample_period_s, **spec.options)
+    sim = make_simulator(
+        spec.model, spec.params, seed=spec.seed, sample_period=spec.sample_period_s, **spec.options
+    )
     sp = spec.sample_period_s
     n_total = int(math.floor(spec.duration_s / sp + 1e-9))
     parts: dict[str, list[np.ndarray]] = {k: [] for k in ("t",) + ANALYSED_ROLES}
@@ -177,8 +194,9 @@ def summarise(arrays: dict[str, np.ndarray], spec: RunSpec) -> dict[str, float]:
     """The stored result of a run: mc_analyze's analysis of its samples, one segment."""
     p = spec.params
     t = arrays["t"]
-    rec = recording_from_arrays(t, {r: arrays[r] for r in ANALYSED_ROLES}, params=p,
-                                model=spec.model)
+    rec = recording_from_arrays(
+        t, {r: arrays[r] for r in ANALYSED_ROLES}, params=p, model=spec.model
+    )
     rule = analysis_rule(p, float(t[-1]) if t.size else 0.0, spec.transient)
     seg = analyze(rec, rule=rule, predict_=False).segments[0]
     st = seg.stats
@@ -206,12 +224,21 @@ def _population_run(p: Params) -> dict[str, float]:
     res = mod.analyse(p)
     fp = res.get("fixed_point") or {}
     nan = math.nan
-    return {"n_m_mean": _num(fp.get("n_m")), "n_m_cv": nan, "n_c_mean": _num(fp.get("n_c")),
-            "n_c_cv": nan, "traction_mean": _num(fp.get("traction")), "traction_cv": nan,
-            "x_c_mean": _num(fp.get("x_c")),
-            "frequency_hz": _num(res.get("oscillation_frequency_hz")), "prominence": nan,
-            "observed_class": -1, "slip_frequency_hz": nan, "transient_s": nan,
-            "run_seed": 0}
+    return {
+        "n_m_mean": _num(fp.get("n_m")),
+        "n_m_cv": nan,
+        "n_c_mean": _num(fp.get("n_c")),
+        "n_c_cv": nan,
+        "traction_mean": _num(fp.get("traction")),
+        "traction_cv": nan,
+        "x_c_mean": _num(fp.get("x_c")),
+        "frequency_hz": _num(res.get("oscillation_frequency_hz")),
+        "prominence": nan,
+        "observed_class": -1,
+        "slip_frequency_hz": nan,
+        "transient_s": nan,
+        "run_seed": 0,
+    }
 
 
 @dataclass(frozen=True)
@@ -234,8 +261,7 @@ class PointSpec:
             "paper_phase": code_of(pred.get("phase"), PHASE_CODES),
             "paper_frequency_hz": _num(pred.get("oscillation_frequency_hz")),
             "paper_limit_cycle_hz": _num(lc.get("frequency_hz")),
-            "paper_mean_field_class": code_of(pred.get("mean_field_class"),
-                                              TRAJECTORY_CODES),
+            "paper_mean_field_class": code_of(pred.get("mean_field_class"), TRAJECTORY_CODES),
             "population_phase": -1,
             "population_frequency_hz": math.nan,
         }
@@ -245,7 +271,8 @@ class PointSpec:
                 res = mod.analyse(p)
                 values["population_phase"] = code_of(res.get("phase"), PHASE_CODES)
                 values["population_frequency_hz"] = _significant(
-                    _num(res.get("oscillation_frequency_hz")), POPULATION_DIGITS)
+                    _num(res.get("oscillation_frequency_hz")), POPULATION_DIGITS
+                )
         return Result("point", self.index, values, None, time.perf_counter() - t0)
 
 

@@ -40,11 +40,22 @@ from typing import Any
 import numpy as np
 
 from mc_ros.offline.sweep.run import (
-    CLASS_CODES, PHASE_CODES, SERIES_ROLES, TRAJECTORY_CODES, Result,
+    CLASS_CODES,
+    PHASE_CODES,
+    SERIES_ROLES,
+    TRAJECTORY_CODES,
+    Result,
 )
 
-__all__ = ["SweepStore", "SweepStoreError", "Variable", "RUN_VARIABLES", "POINT_VARIABLES",
-           "STORE_FORMAT", "LOCK_NAME"]
+__all__ = [
+    "SweepStore",
+    "SweepStoreError",
+    "Variable",
+    "RUN_VARIABLES",
+    "POINT_VARIABLES",
+    "STORE_FORMAT",
+    "LOCK_NAME",
+]
 
 STORE_FORMAT = "mc_sweep/1"
 LOCK_NAME = ".mc_sweep.lock"
@@ -89,26 +100,28 @@ RUN_VARIABLES: dict[str, Variable] = {
     "x_c_mean": _f("m", "mean clutch extension"),
     "frequency_hz": _f("Hz", "spectral peak of x_c (mc_analyze frequency_hz)"),
     "prominence": _f("1", "power fraction of that peak (mc_analyze prominence)"),
-    "slip_frequency_hz": _f("Hz", "slips per second (mc_analyze observed.slips; NaN if not "
-                                  "measured)"),
-    "observed_class": Variable("int8", -1, "1", "mc_analyze class (-1: unclassified)",
-                               CLASS_CODES),
+    "slip_frequency_hz": _f(
+        "Hz", "slips per second (mc_analyze observed.slips; NaN if not measured)"
+    ),
+    "observed_class": Variable("int8", -1, "1", "mc_analyze class (-1: unclassified)", CLASS_CODES),
     "transient_s": _f("s", "transient discarded before the analysis"),
     "wall_s": _f("s", "wall time of the run on its worker (simulation + analysis)"),
 }
 POINT_VARIABLES: dict[str, Variable] = {
-    "paper_phase": Variable("int8", -1, "1", "phase of the paper's mean-field theory",
-                            PHASE_CODES),
+    "paper_phase": Variable("int8", -1, "1", "phase of the paper's mean-field theory", PHASE_CODES),
     "paper_frequency_hz": _f("Hz", "linear oscillation frequency of the paper's theory"),
     "paper_limit_cycle_hz": _f("Hz", "frequency of the mean-field ODE's limit cycle"),
-    "paper_mean_field_class": Variable("int8", -1, "1", "fate of the mean-field ODE",
-                                       TRAJECTORY_CODES),
-    "population_phase": Variable("int8", -1, "1", "phase of the population model (issue 14)",
-                                 PHASE_CODES),
+    "paper_mean_field_class": Variable(
+        "int8", -1, "1", "fate of the mean-field ODE", TRAJECTORY_CODES
+    ),
+    "population_phase": Variable(
+        "int8", -1, "1", "phase of the population model (issue 14)", PHASE_CODES
+    ),
     "population_frequency_hz": _f("Hz", "oscillation frequency of the population model"),
 }
-_SEED = Variable("int64", -1, "1", "seed of the run (derived from --seed, the point, the "
-                                   "seed index)")
+_SEED = Variable(
+    "int64", -1, "1", "seed of the run (derived from --seed, the point, the seed index)"
+)
 _COMPUTED = Variable("int16", 0, "1", "invocation that computed the run (0: not yet)")
 _PREDICTED = Variable("int16", 0, "1", "invocation that computed the predictions (0: not yet)")
 _SERIES_UNITS = {"n_m": "1", "n_c": "1", "x_c": "m", "traction": "N"}
@@ -162,8 +175,9 @@ class _Lock:
             except FileExistsError:
                 pid = self._owner()
                 if pid and pid != os.getpid() and _alive(pid):
-                    raise SweepStoreError(f"{self.path.parent}: in use by process {pid} "
-                                          f"(lock {LOCK_NAME})") from None
+                    raise SweepStoreError(
+                        f"{self.path.parent}: in use by process {pid} (lock {LOCK_NAME})"
+                    ) from None
                 self.path.unlink(missing_ok=True)
                 continue
             with os.fdopen(fd, "w") as f:
@@ -203,8 +217,7 @@ class SweepStore:
     result, :meth:`close`.
     """
 
-    def __init__(self, path: Path, invocation: int, grid_names: tuple[str, ...],
-                 lock: _Lock):
+    def __init__(self, path: Path, invocation: int, grid_names: tuple[str, ...], lock: _Lock):
         import zarr
 
         self.path, self.invocation, self.grid_names = path, invocation, grid_names
@@ -230,22 +243,34 @@ class SweepStore:
         try:
             old = dict(zarr.open_group(str(path), mode="r").attrs).get("sweep")
         except Exception as exc:  # noqa: BLE001 - unreadable metadata: one line
-            raise SweepStoreError(f"{path}: unreadable store ({type(exc).__name__}: {exc})") \
-                from None
+            raise SweepStoreError(
+                f"{path}: unreadable store ({type(exc).__name__}: {exc})"
+            ) from None
         if not isinstance(old, dict) or old.get("format") != STORE_FORMAT:
             raise SweepStoreError(f"{path}: not a sweep store (no 'sweep' attribute)")
         diff = describe_difference(old, _canonical(definition))
         if diff:
-            raise SweepStoreError(f"{path} holds another sweep ({diff}); rerun the command "
-                                  "that made it to resume, or choose another --out")
+            raise SweepStoreError(
+                f"{path} holds another sweep ({diff}); rerun the command "
+                "that made it to resume, or choose another --out"
+            )
         pid = _Lock(path)._owner()
         if pid and pid != os.getpid() and _alive(pid):
             raise SweepStoreError(f"{path}: in use by process {pid} (lock {LOCK_NAME})")
 
     @classmethod
-    def open(cls, path: str | Path, definition: dict, *, coords: dict[str, Sequence[float]],
-             seeds: np.ndarray, n_time: int, attrs: dict, command_line: str,
-             scheduler: str) -> "SweepStore":
+    def open(
+        cls,
+        path: str | Path,
+        definition: dict,
+        *,
+        coords: dict[str, Sequence[float]],
+        seeds: np.ndarray,
+        n_time: int,
+        attrs: dict,
+        command_line: str,
+        scheduler: str,
+    ) -> SweepStore:
         """Create or reopen the store at ``path`` for the sweep ``definition``."""
         import zarr
 
@@ -267,9 +292,12 @@ class SweepStore:
             if describe_difference(dict(root.attrs).get("sweep") or {}, definition):
                 raise SweepStoreError(f"{path}: changed by another process meanwhile")
             invocations = list(dict(root.attrs).get("invocations", []))
-            entry = {"invocation": len(invocations) + 1, "command_line": command_line,
-                     "started": datetime.datetime.now().astimezone().isoformat(
-                         timespec="seconds"), "scheduler": scheduler}
+            entry = {
+                "invocation": len(invocations) + 1,
+                "command_line": command_line,
+                "started": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
+                "scheduler": scheduler,
+            }
             root.attrs["invocations"] = invocations + [entry]
             _consolidate(path)
         except BaseException:
@@ -307,8 +335,7 @@ class SweepStore:
         import zarr.api.asynchronous as za
 
         if name not in self._arrays:
-            self._arrays[name] = await za.open_array(store=str(self.path), path=name,
-                                                     mode="r+")
+            self._arrays[name] = await za.open_array(store=str(self.path), path=name, mode="r+")
         return self._arrays[name]
 
     async def _write(self, results: Iterable[Result]) -> None:
@@ -334,6 +361,7 @@ class SweepStore:
             arr = await self._array(name)
             async with sem:
                 await arr.setitem(idx, v)
+
         await asyncio.gather(*(one(*it) for it in items))
 
     def write(self, results: Sequence[Result]) -> None:
@@ -346,24 +374,43 @@ class SweepStore:
         self._lock.release()
 
 
-def _create(path: Path, definition: dict, coords: dict[str, Sequence[float]],
-            seeds: np.ndarray, n_time: int, attrs: dict, command_line: str) -> None:
+def _create(
+    path: Path,
+    definition: dict,
+    coords: dict[str, Sequence[float]],
+    seeds: np.ndarray,
+    n_time: int,
+    attrs: dict,
+    command_line: str,
+) -> None:
     """A new store: coordinates, every variable at its fill value, the seeds, attributes."""
     import zarr
 
     grid = list(coords)
     shape = tuple(len(v) for v in coords.values())
     n_seeds = seeds.shape[-1]
-    root = zarr.open_group(str(path), mode="w", zarr_format=3, attributes={
-        **attrs, "sweep": definition, "command_line": command_line, "invocations": []})
+    root = zarr.open_group(
+        str(path),
+        mode="w",
+        zarr_format=3,
+        attributes={**attrs, "sweep": definition, "command_line": command_line, "invocations": []},
+    )
 
     def array(name, var: Variable, dims, chunks=None):
-        shp = tuple(len(coords[d]) if d in coords else {"seed": n_seeds, "time": n_time}[d]
-                    for d in dims)
+        shp = tuple(
+            len(coords[d]) if d in coords else {"seed": n_seeds, "time": n_time}[d] for d in dims
+        )
         extra = {} if chunks else {"compressors": None}  # one value per chunk: raw, 2x faster
-        return root.create_array(name, shape=shp, chunks=chunks or (1,) * len(dims),
-                                 dtype=var.dtype, fill_value=var.fill, dimension_names=dims,
-                                 attributes=var.attributes(), **extra)
+        return root.create_array(
+            name,
+            shape=shp,
+            chunks=chunks or (1,) * len(dims),
+            dtype=var.dtype,
+            fill_value=var.fill,
+            dimension_names=dims,
+            attributes=var.attributes(),
+            **extra,
+        )
 
     for name, values in coords.items():
         a = array(name, _f("", f"swept parameter {name} (SI)"), [name])
@@ -382,6 +429,10 @@ def _create(path: Path, definition: dict, coords: dict[str, Sequence[float]],
         t = array("time", _f("s", "sample time"), ["time"], chunks=(n_time,))
         t[...] = sp * np.arange(1, n_time + 1)
         for role in SERIES_ROLES:
-            array(f"{role}_series", _f(_SERIES_UNITS[role], f"{role} samples"),
-                  run_dims + ["time"], chunks=(1,) * len(run_dims) + (n_time,))
+            array(
+                f"{role}_series",
+                _f(_SERIES_UNITS[role], f"{role} samples"),
+                run_dims + ["time"],
+                chunks=(1,) * len(run_dims) + (n_time,),
+            )
     _consolidate(path)

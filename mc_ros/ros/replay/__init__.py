@@ -12,14 +12,32 @@ Three parts (docs/replay.md):
 
 from mc_ros.ros.replay.mc_replay import main, make_parser
 from mc_ros.ros.replay.plan import (
-    Plan, ReplayError, Track, build_plan, load_qos_overrides, parse_offered_qos, parse_remaps,
-    qos_text, resolve_qos,
+    Plan,
+    ReplayError,
+    Track,
+    build_plan,
+    load_qos_overrides,
+    parse_offered_qos,
+    parse_remaps,
+    qos_text,
+    resolve_qos,
 )
 from mc_ros.ros.replay.player import Player
 
-__all__ = ["main", "make_parser", "build_plan", "Plan", "Track", "resolve_qos",
-           "parse_offered_qos", "parse_remaps", "load_qos_overrides", "qos_text", "ReplayError",
-           "Player"]
+__all__ = [
+    "main",
+    "make_parser",
+    "build_plan",
+    "Plan",
+    "Track",
+    "resolve_qos",
+    "parse_offered_qos",
+    "parse_remaps",
+    "load_qos_overrides",
+    "qos_text",
+    "ReplayError",
+    "Player",
+]
 
 if __name__ == "__main__":  # ``python -m mc_ros.replay``: the 0.1 alias runs this file's code
     import sys

@@ -17,8 +17,7 @@ import numpy as np
 
 from mc_ros.ros.replay.plan import Track
 
-__all__ = ["FailedPublishes", "say", "PROG", "BLOCK_THRESHOLD_S", "RETRY_PAUSE_S",
-           "REFUSED_TRIES"]
+__all__ = ["FailedPublishes", "say", "PROG", "BLOCK_THRESHOLD_S", "RETRY_PAUSE_S", "REFUSED_TRIES"]
 
 PROG = "mc_replay"
 #: A publish call longer than this [s] counts as blocked by a lagging reliable subscriber.
@@ -46,10 +45,12 @@ class FailedPublishes:
         if track.out_name not in self.blocked_topics:
             self.blocked_topics.add(track.out_name)
             self.status.end()
-            say(f"{track.out_name}: a reliable subscriber is lagging; publishing blocks until "
+            say(
+                f"{track.out_name}: a reliable subscriber is lagging; publishing blocks until "
                 f"it catches up ({seconds * 1e3:.0f} ms"
                 + (", DDS write timed out, retrying" if failed else "")
-                + "); nothing is dropped (keep_all)")
+                + "); nothing is dropped (keep_all)"
+            )
 
     def _publish_blocking(self, k: int, data, t_begin: float, first_s: float) -> bool:
         """The publish of ``data`` on track ``k`` failed after ``first_s`` seconds: retry,
@@ -70,8 +71,10 @@ class FailedPublishes:
                     return False
             elif time.monotonic() - t_begin > 2.0 and not getattr(self, "_warned_long", 0):
                 self._warned_long = 1
-                say(f"{track.out_name}: blocked for more than 2 s; a reliable subscriber "
-                    "is not taking messages (Ctrl-C to stop)")
+                say(
+                    f"{track.out_name}: blocked for more than 2 s; a reliable subscriber "
+                    "is not taking messages (Ctrl-C to stop)"
+                )
             time.sleep(pause)
             pause = min(2 * pause, 0.05)
             t_try = time.monotonic()
@@ -94,5 +97,7 @@ class FailedPublishes:
         left = len(skipped)
         self.status.end()
         tr = self.plan.tracks[k]
-        say(f"{tr.out_name}: not played from here on: the middleware refuses its messages "
-            f"({self._last_error}) and no subscriber is blocking it; {left} messages skipped")
+        say(
+            f"{tr.out_name}: not played from here on: the middleware refuses its messages "
+            f"({self._last_error}) and no subscriber is blocking it; {left} messages skipped"
+        )

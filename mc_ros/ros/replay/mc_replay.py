@@ -30,7 +30,11 @@ import os
 import sys
 
 from mc_ros.ros.replay.plan import (
-    CLOCK_TOPIC, ReplayError, build_plan, load_qos_overrides, parse_remaps,
+    CLOCK_TOPIC,
+    ReplayError,
+    build_plan,
+    load_qos_overrides,
+    parse_remaps,
 )
 from mc_ros.ros.replay.player import PROG, Player, say
 from mc_ros.util.cli_types import count, non_negative, positive
@@ -44,35 +48,84 @@ def make_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog=PROG,
         description="Play a recorded session (rosbag2 MCAP bag directory or .mcap file) back "
-                    "onto ROS 2 topics: recorded types, original bytes, recorded timing and "
-                    "QoS. See docs/replay.md.",
+        "onto ROS 2 topics: recorded types, original bytes, recorded timing and "
+        "QoS. See docs/replay.md.",
         epilog="ROS arguments go after --ros-args (e.g. --ros-args -r __node:=player). "
-               "Put PATH first when using --topics or --remap with several values. "
-               "Exit status 2: bad arguments or nothing to play.")
+        "Put PATH first when using --topics or --remap with several values. "
+        "Exit status 2: bad arguments or nothing to play.",
+    )
     ap.add_argument("path", nargs="?", metavar="PATH", help="bag directory or .mcap file")
-    ap.add_argument("-r", "--rate", type=positive(), default=1.0,
-                    help="playback speed factor (any positive number; default 1)")
+    ap.add_argument(
+        "-r",
+        "--rate",
+        type=positive(),
+        default=1.0,
+        help="playback speed factor (any positive number; default 1)",
+    )
     ap.add_argument("-l", "--loop", action="store_true", help="play the bag over and over")
-    ap.add_argument("--start-offset", type=non_negative(), default=0.0, metavar="S",
-                    help="start S seconds (recorded time) after the first message")
-    ap.add_argument("--topics", nargs="+", action="extend", metavar="TOPIC",
-                    help="play only these topics (recorded names)")
-    ap.add_argument("-m", "--remap", nargs="+", action="extend", default=[],
-                    metavar="FROM:=TO", help="publish recorded topic FROM on TO")
-    ap.add_argument("--qos-profile-overrides-path", metavar="FILE",
-                    help="YAML: topic -> {reliability, durability, history, depth, deadline, "
-                         "lifespan}, as for ros2 bag play")
-    ap.add_argument("-d", "--delay", type=non_negative(), default=0.0, metavar="S",
-                    help="wait S seconds (wall time) before the first message")
-    ap.add_argument("--wait-for-subscribers", type=count(), default=0, metavar="N",
-                    help="before playing, wait until N subscriber nodes are on the played "
-                         "topics and all their subscriptions are matched")
-    ap.add_argument("--clock", type=positive(), nargs="?", const=DEFAULT_CLOCK_HZ, default=None,
-                    metavar="HZ", help="publish /clock with the recorded time at HZ "
-                                       f"(default {DEFAULT_CLOCK_HZ:g}) of wall time")
-    ap.add_argument("--progress-period", type=non_negative(), default=None, metavar="S",
-                    help="progress line every S seconds (default 0.25 on a terminal, 5 "
-                         "otherwise; 0: only the final line)")
+    ap.add_argument(
+        "--start-offset",
+        type=non_negative(),
+        default=0.0,
+        metavar="S",
+        help="start S seconds (recorded time) after the first message",
+    )
+    ap.add_argument(
+        "--topics",
+        nargs="+",
+        action="extend",
+        metavar="TOPIC",
+        help="play only these topics (recorded names)",
+    )
+    ap.add_argument(
+        "-m",
+        "--remap",
+        nargs="+",
+        action="extend",
+        default=[],
+        metavar="FROM:=TO",
+        help="publish recorded topic FROM on TO",
+    )
+    ap.add_argument(
+        "--qos-profile-overrides-path",
+        metavar="FILE",
+        help="YAML: topic -> {reliability, durability, history, depth, deadline, "
+        "lifespan}, as for ros2 bag play",
+    )
+    ap.add_argument(
+        "-d",
+        "--delay",
+        type=non_negative(),
+        default=0.0,
+        metavar="S",
+        help="wait S seconds (wall time) before the first message",
+    )
+    ap.add_argument(
+        "--wait-for-subscribers",
+        type=count(),
+        default=0,
+        metavar="N",
+        help="before playing, wait until N subscriber nodes are on the played "
+        "topics and all their subscriptions are matched",
+    )
+    ap.add_argument(
+        "--clock",
+        type=positive(),
+        nargs="?",
+        const=DEFAULT_CLOCK_HZ,
+        default=None,
+        metavar="HZ",
+        help="publish /clock with the recorded time at HZ "
+        f"(default {DEFAULT_CLOCK_HZ:g}) of wall time",
+    )
+    ap.add_argument(
+        "--progress-period",
+        type=non_negative(),
+        default=None,
+        metavar="S",
+        help="progress line every S seconds (default 0.25 on a terminal, 5 "
+        "otherwise; 0: only the final line)",
+    )
     ap.add_argument("-q", "--quiet", action="store_true", help="do not list the topics")
     return ap
 
@@ -119,9 +172,14 @@ def main(args: list[str] | None = None) -> int:
         remaps = parse_remaps(ns.remap)
         overrides = load_qos_overrides(ns.qos_profile_overrides_path)
         exclude = [CLOCK_TOPIC] if ns.clock and CLOCK_TOPIC not in remaps else []
-        plan = build_plan(ns.path, topics=ns.topics, remaps=remaps,
-                          start_offset=ns.start_offset, qos_overrides=overrides,
-                          exclude=exclude)
+        plan = build_plan(
+            ns.path,
+            topics=ns.topics,
+            remaps=remaps,
+            start_offset=ns.start_offset,
+            qos_overrides=overrides,
+            exclude=exclude,
+        )
     except (ReplayError, BagError) as exc:
         say(f"error: {exc}")
         return 2
@@ -129,8 +187,10 @@ def main(args: list[str] | None = None) -> int:
         say(f"warning: {w}")
     rec = plan.recovery
     if rec is not None and not rec.complete:
-        say(f"playing what could be recovered: {rec.messages} messages; "
-            f"{rec.bytes_lost} bytes at the end of the file are lost")
+        say(
+            f"playing what could be recovered: {rec.messages} messages; "
+            f"{rec.bytes_lost} bytes at the end of the file are lost"
+        )
     player = Player(plan, ns, ros_argv)
     try:
         return player.run()

@@ -11,9 +11,10 @@ several publishers; reliable volatile topics get ``keep_all``), then overridden 
 from __future__ import annotations
 
 import importlib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import yaml
@@ -21,19 +22,44 @@ import yaml
 from mc_ros.bag.payloads import check_payloads, definition_for
 from mc_ros.bag.streams import resolve_topic
 
-__all__ = ["ReplayError", "Track", "Plan", "build_plan", "resolve_qos", "parse_offered_qos",
-           "parse_remaps", "load_qos_overrides", "qos_text", "CLOCK_TOPIC"]
+__all__ = [
+    "ReplayError",
+    "Track",
+    "Plan",
+    "build_plan",
+    "resolve_qos",
+    "parse_offered_qos",
+    "parse_remaps",
+    "load_qos_overrides",
+    "qos_text",
+    "CLOCK_TOPIC",
+]
 
 CLOCK_TOPIC = "/clock"
 _INFINITE_SEC = 9223372036
 
 _HISTORY = {0: "system_default", 1: "keep_last", 2: "keep_all", 3: "unknown"}
-_RELIABILITY = {0: "system_default", 1: "reliable", 2: "best_effort", 3: "unknown",
-                4: "best_available"}
-_DURABILITY = {0: "system_default", 1: "transient_local", 2: "volatile", 3: "unknown",
-               4: "best_available"}
-_LIVELINESS = {0: "system_default", 1: "automatic", 3: "manual_by_topic", 4: "unknown",
-               5: "best_available"}
+_RELIABILITY = {
+    0: "system_default",
+    1: "reliable",
+    2: "best_effort",
+    3: "unknown",
+    4: "best_available",
+}
+_DURABILITY = {
+    0: "system_default",
+    1: "transient_local",
+    2: "volatile",
+    3: "unknown",
+    4: "best_available",
+}
+_LIVELINESS = {
+    0: "system_default",
+    1: "automatic",
+    3: "manual_by_topic",
+    4: "unknown",
+    5: "best_available",
+}
 
 
 class ReplayError(Exception):
@@ -92,8 +118,9 @@ def parse_offered_qos(text: Any) -> list[dict[str, Any]]:
     return [p for p in doc if isinstance(p, dict)]
 
 
-def resolve_qos(offered: list[dict[str, Any]], override: dict[str, Any] | None = None
-                ) -> dict[str, Any]:
+def resolve_qos(
+    offered: list[dict[str, Any]], override: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """The QoS the player offers for one topic (a plain dict; see the module docstring).
 
     Like rosbag2's ``adapt_offer_to_recorded_offers``: reliable only if every recorded
@@ -113,9 +140,11 @@ def resolve_qos(offered: list[dict[str, Any]], override: dict[str, Any] | None =
         if 0 < d < 1 << 31:
             depths.append(d)
     qos: dict[str, Any] = {
-        "reliability": "best_effort" if rel and any(r == "best_effort" for r in rel)
+        "reliability": "best_effort"
+        if rel and any(r == "best_effort" for r in rel)
         else "reliable",
-        "durability": "transient_local" if dur and all(d == "transient_local" for d in dur)
+        "durability": "transient_local"
+        if dur and all(d == "transient_local" for d in dur)
         else "volatile",
         "depth": max(depths) if depths else 10,
         "deadline_ns": None,
@@ -125,8 +154,11 @@ def resolve_qos(offered: list[dict[str, Any]], override: dict[str, Any] | None =
         vals = {_duration_ns(p.get(key)) for p in offered}
         if len(vals) == 1:
             qos[key + "_ns"] = vals.pop()
-    qos["history"] = ("keep_all" if qos["reliability"] == "reliable"
-                      and qos["durability"] == "volatile" else "keep_last")
+    qos["history"] = (
+        "keep_all"
+        if qos["reliability"] == "reliable" and qos["durability"] == "volatile"
+        else "keep_last"
+    )
     if override:
         for key, value in override.items():
             k = str(key).lower()
@@ -143,18 +175,24 @@ def resolve_qos(offered: list[dict[str, Any]], override: dict[str, Any] | None =
                     raise ReplayError(f"QoS override: depth {value!r} is not an integer") from None
             elif k in ("deadline", "lifespan"):
                 qos[k + "_ns"] = _duration_ns(value)
-            elif k in ("liveliness", "liveliness_lease_duration",
-                       "avoid_ros_namespace_conventions"):
+            elif k in (
+                "liveliness",
+                "liveliness_lease_duration",
+                "avoid_ros_namespace_conventions",
+            ):
                 pass  # the player always asserts liveliness automatically
             else:
-                raise ReplayError(f"QoS override: unknown policy {key!r} (known: reliability, "
-                                  "durability, history, depth, deadline, lifespan)")
-        for k, allowed in (("reliability", ("reliable", "best_effort")),
-                           ("durability", ("volatile", "transient_local")),
-                           ("history", ("keep_last", "keep_all"))):
+                raise ReplayError(
+                    f"QoS override: unknown policy {key!r} (known: reliability, "
+                    "durability, history, depth, deadline, lifespan)"
+                )
+        for k, allowed in (
+            ("reliability", ("reliable", "best_effort")),
+            ("durability", ("volatile", "transient_local")),
+            ("history", ("keep_last", "keep_all")),
+        ):
             if qos[k] not in allowed:
-                raise ReplayError(f"QoS override: {k} {qos[k]!r} not one of "
-                                  f"{', '.join(allowed)}")
+                raise ReplayError(f"QoS override: {k} {qos[k]!r} not one of {', '.join(allowed)}")
         if qos["depth"] < 1:
             raise ReplayError(f"QoS override: depth {qos['depth']} must be >= 1")
     return qos
@@ -172,16 +210,18 @@ def load_qos_overrides(path: str | None) -> dict[str, dict[str, Any]]:
     try:
         doc = yaml.safe_load(Path(path).read_text())
     except OSError as exc:
-        raise ReplayError(
-            f"--qos-profile-overrides-path {path!r}: {exc.strerror or exc}") from None
+        raise ReplayError(f"--qos-profile-overrides-path {path!r}: {exc.strerror or exc}") from None
     except yaml.YAMLError as exc:
-        raise ReplayError(f"--qos-profile-overrides-path {path!r}: not YAML ({exc})".replace(
-            "\n", " ")) from None
+        raise ReplayError(
+            f"--qos-profile-overrides-path {path!r}: not YAML ({exc})".replace("\n", " ")
+        ) from None
     if doc is None:
         return {}
     if not isinstance(doc, dict) or not all(isinstance(v, dict) for v in doc.values()):
-        raise ReplayError(f"--qos-profile-overrides-path {path!r}: expected a mapping "
-                          "topic -> {reliability, durability, history, depth, ...}")
+        raise ReplayError(
+            f"--qos-profile-overrides-path {path!r}: expected a mapping "
+            "topic -> {reliability, durability, history, depth, ...}"
+        )
     return {_absolute(str(k)): v for k, v in doc.items()}
 
 
@@ -271,10 +311,16 @@ def _recorded_hashes(meta: dict | None) -> dict[str, str]:
     return out
 
 
-def build_plan(path: str | Path, *, topics: Sequence[str] | None = None,
-               remaps: dict[str, str] | None = None, start_offset: float = 0.0,
-               qos_overrides: dict[str, dict[str, Any]] | None = None,
-               exclude: Sequence[str] = (), import_types: bool = True) -> Plan:
+def build_plan(
+    path: str | Path,
+    *,
+    topics: Sequence[str] | None = None,
+    remaps: dict[str, str] | None = None,
+    start_offset: float = 0.0,
+    qos_overrides: dict[str, dict[str, Any]] | None = None,
+    exclude: Sequence[str] = (),
+    import_types: bool = True,
+) -> Plan:
     """Read the bag and work out what to publish (raises :class:`ReplayError` / BagError)."""
     from mc_ros.bag import read_bag  # here: argument errors are reported before mcap loads
     from mc_ros.bag.reader import bag_directory_for
@@ -312,11 +358,21 @@ def build_plan(path: str | Path, *, topics: Sequence[str] | None = None,
             skipped.append(f"{n}: no message after --start-offset {start_offset:g} s")
             continue
         out = remaps.get(n, n)
-        qos = resolve_qos(parse_offered_qos(td.offered_qos_profiles),
-                          overrides.get(out, overrides.get(n)))
+        qos = resolve_qos(
+            parse_offered_qos(td.offered_qos_profiles), overrides.get(out, overrides.get(n))
+        )
         datas = td.raw if len(idx) == len(td.raw) else td.raw.take(idx)
-        tracks.append(Track(name=n, out_name=out, msgtype=td.msgtype, qos=qos,
-                            count=len(idx), msg_class=cls, recorded_hash=hashes.get(n, "")))
+        tracks.append(
+            Track(
+                name=n,
+                out_name=out,
+                msgtype=td.msgtype,
+                qos=qos,
+                count=len(idx),
+                msg_class=cls,
+                recorded_hash=hashes.get(n, ""),
+            )
+        )
         per_track.append((td.log_time_ns[idx], datas))
     for src in remaps:
         if src not in bag.topics:
@@ -329,10 +385,20 @@ def build_plan(path: str | Path, *, topics: Sequence[str] | None = None,
     diffs = np.diff(times)
     pos = diffs[diffs > 0]
     gap = int(np.median(pos)) if len(pos) else 0
-    return Plan(path=bag.path, tracks=tracks, log_times=times, track_of=which,
-                datas=datas_sorted, t_start_ns=int(t_start), t_end_ns=int(times[-1]),
-                loop_gap_ns=gap, skipped=skipped, warnings=warnings, recovery=bag.recovery,
-                total_in_bag=bag.message_count)
+    return Plan(
+        path=bag.path,
+        tracks=tracks,
+        log_times=times,
+        track_of=which,
+        datas=datas_sorted,
+        t_start_ns=int(t_start),
+        t_end_ns=int(times[-1]),
+        loop_gap_ns=gap,
+        skipped=skipped,
+        warnings=warnings,
+        recovery=bag.recovery,
+        total_in_bag=bag.message_count,
+    )
 
 
 def _selected(bag: Any, topics: Sequence[str] | None, warnings: list[str]) -> list[str]:
@@ -346,8 +412,10 @@ def _selected(bag: Any, topics: Sequence[str] | None, warnings: list[str]) -> li
             warnings.append(f"--topics {t}: not in the bag (topics: {', '.join(names)})")
     names = [n for n in names if n in set(wanted)]
     if not names:
-        raise ReplayError(f"{bag.path}: none of the --topics is in the bag (topics: "
-                          f"{', '.join(bag.topics) or 'none'})")
+        raise ReplayError(
+            f"{bag.path}: none of the --topics is in the bag (topics: "
+            f"{', '.join(bag.topics) or 'none'})"
+        )
     return names
 
 
@@ -381,8 +449,7 @@ def _check_outputs(tracks: list[Track]) -> None:
     for tr in tracks:
         other = by_out.get(tr.out_name)
         if other is not None and other != tr.msgtype:
-            raise ReplayError(f"--remap: {tr.out_name} would carry both {other} and "
-                              f"{tr.msgtype}")
+            raise ReplayError(f"--remap: {tr.out_name} would carry both {other} and {tr.msgtype}")
         by_out[tr.out_name] = tr.msgtype
 
 
@@ -392,7 +459,8 @@ def _merge(per_track: list[tuple[np.ndarray, Any]]) -> tuple[np.ndarray, np.ndar
     from mc_ros.bag.reader import LazyDatas
 
     times = np.concatenate([t for t, _ in per_track]).astype(np.int64, copy=False)
-    which = np.concatenate([np.full(len(t), i, dtype=np.int32)
-                            for i, (t, _) in enumerate(per_track)])
+    which = np.concatenate(
+        [np.full(len(t), i, dtype=np.int32) for i, (t, _) in enumerate(per_track)]
+    )
     order = np.argsort(times, kind="stable")
     return times[order], which[order], LazyDatas.concat([d for _, d in per_track]).take(order)

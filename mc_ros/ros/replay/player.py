@@ -38,10 +38,16 @@ def rclpy_qos(q: dict[str, Any]):
     kw: dict[str, Any] = dict(
         history=HistoryPolicy.KEEP_ALL if q["history"] == "keep_all" else HistoryPolicy.KEEP_LAST,
         depth=int(q["depth"]),
-        reliability=(ReliabilityPolicy.BEST_EFFORT if q["reliability"] == "best_effort"
-                     else ReliabilityPolicy.RELIABLE),
-        durability=(DurabilityPolicy.TRANSIENT_LOCAL if q["durability"] == "transient_local"
-                    else DurabilityPolicy.VOLATILE),
+        reliability=(
+            ReliabilityPolicy.BEST_EFFORT
+            if q["reliability"] == "best_effort"
+            else ReliabilityPolicy.RELIABLE
+        ),
+        durability=(
+            DurabilityPolicy.TRANSIENT_LOCAL
+            if q["durability"] == "transient_local"
+            else DurabilityPolicy.VOLATILE
+        ),
     )
     if q.get("deadline_ns"):
         kw["deadline"] = Duration(nanoseconds=int(q["deadline_ns"]))
@@ -88,17 +94,18 @@ class Player(FailedPublishes):
 
         from mc_ros.bag.msgdefs import type_description_hash
 
-        proc.node = self.node = Node(NODE_NAME, start_parameter_services=False,
-                                     enable_rosout=False)
+        proc.node = self.node = Node(NODE_NAME, start_parameter_services=False, enable_rosout=False)
         self._drop_own_parameter_events()
 
         self.pubs = []
         for tr in self.plan.tracks:
             installed = type_description_hash(tr.msgtype)
             if tr.recorded_hash and installed and installed != tr.recorded_hash:
-                say(f"warning: {tr.name}: recorded type hash {tr.recorded_hash} differs from "
+                say(
+                    f"warning: {tr.name}: recorded type hash {tr.recorded_hash} differs from "
                     f"the installed {tr.msgtype} ({installed}); subscribers may fail to "
-                    "decode it")
+                    "decode it"
+                )
             pub = self.node.create_publisher(tr.msg_class, tr.out_name, rclpy_qos(tr.qos))
             self.pubs.append(pub)
         self.clock_pub = None
@@ -108,7 +115,8 @@ class Player(FailedPublishes):
 
             # rclcpp::ClockQoS, as ros2 bag play --clock
             self.clock_pub = self.node.create_publisher(
-                Clock, CLOCK_TOPIC, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+                Clock, CLOCK_TOPIC, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+            )
             from mc_ros.bag import cdr
 
             self._clock_bytes = cdr.clock
@@ -126,19 +134,23 @@ class Player(FailedPublishes):
     def _describe(self):
         p = self.plan
         dur = p.duration_ns
-        say(f"{p.path}: {len(p)} messages on {len(p.tracks)} topics, {_fmt_s(dur)} s of "
-            f"recorded time" + (f" from offset {self.args.start_offset:g} s"
-                                if self.args.start_offset else "")
+        say(
+            f"{p.path}: {len(p)} messages on {len(p.tracks)} topics, {_fmt_s(dur)} s of "
+            f"recorded time"
+            + (f" from offset {self.args.start_offset:g} s" if self.args.start_offset else "")
             + f"; rate {self.rate:g} ({dur / 1e9 / self.rate:.3f} s)"
-            + (", looping" if self.args.loop else ""))
+            + (", looping" if self.args.loop else "")
+        )
         if not self.args.quiet:
             width = max(len(t.out_name) for t in p.tracks)
             tw = max(len(t.msgtype) for t in p.tracks)
             cw = max(len(str(t.count)) for t in p.tracks)
             for t in p.tracks:
                 arrow = f" (recorded as {t.name})" if t.out_name != t.name else ""
-                say(f"  {t.out_name:<{width}}  {t.msgtype:<{tw}}  {t.count:>{cw}} msgs  "
-                    f"{qos_text(t.qos)}{arrow}")
+                say(
+                    f"  {t.out_name:<{width}}  {t.msgtype:<{tw}}  {t.count:>{cw}} msgs  "
+                    f"{qos_text(t.qos)}{arrow}"
+                )
         for s in p.skipped:
             say(f"  not played: {s}")
         if self.clock_pub is not None:
@@ -179,15 +191,20 @@ class Player(FailedPublishes):
                 if matched < len(infos):
                     unmatched.append(f"{topic} ({matched} of {len(infos)} matched)")
             if len(nodes) >= n and not unmatched:
-                say(f"{len(nodes)} subscriber node(s) matched after "
-                    f"{time.monotonic() - t0:.2f} s")
+                say(f"{len(nodes)} subscriber node(s) matched after {time.monotonic() - t0:.2f} s")
                 return
             now = time.monotonic()
             if now - last_report >= 5.0:
                 last_report = now
-                say(f"still waiting: {len(nodes)} of {n} subscriber node(s) on "
-                    f"{', '.join(topics)}" + (f"; not yet matched (QoS incompatible?): "
-                                              f"{', '.join(unmatched)}" if unmatched else ""))
+                say(
+                    f"still waiting: {len(nodes)} of {n} subscriber node(s) on "
+                    f"{', '.join(topics)}"
+                    + (
+                        f"; not yet matched (QoS incompatible?): {', '.join(unmatched)}"
+                        if unmatched
+                        else ""
+                    )
+                )
             time.sleep(0.02)
 
     # -- housekeeping -------------------------------------------------------------------------
@@ -204,11 +221,15 @@ class Player(FailedPublishes):
         elapsed = (int(p.log_times[i - 1]) - p.t_start_ns) / 1e9 if i > 0 else 0.0
         pct = 100.0 * elapsed / total if total > 0 else 100.0
         loop = f"  loop {self.loop_index + 1}" if self.args.loop else ""
-        blocked = (f"  blocked {self.blocked_count}x {self.blocked_s:.2f} s"
-                   if self.blocked_count else "")
+        blocked = (
+            f"  blocked {self.blocked_count}x {self.blocked_s:.2f} s" if self.blocked_count else ""
+        )
         state = ("stopped" if self.stop.requested else "done") if final else "playing"
-        self.status.show(f"[{state}] {elapsed:8.3f} / {total:.3f} s ({pct:5.1f} %)  "
-                         f"{self.published} msgs  rate {self.rate:g}{loop}{blocked}", final)
+        self.status.show(
+            f"[{state}] {elapsed:8.3f} / {total:.3f} s ({pct:5.1f} %)  "
+            f"{self.published} msgs  rate {self.rate:g}{loop}{blocked}",
+            final,
+        )
 
     # -- the loop -----------------------------------------------------------------------------
     def _play_once(self, start: float) -> bool:
@@ -219,8 +240,10 @@ class Player(FailedPublishes):
         rate = self.rate
         offs = ((p.log_times - p.t_start_ns) / (1e9 * rate)).tolist()
         n = len(offs)
-        raw = [None if k in self.given_up else pub.handle.publish_raw
-               for k, pub in enumerate(self.pubs)]
+        raw = [
+            None if k in self.given_up else pub.handle.publish_raw
+            for k, pub in enumerate(self.pubs)
+        ]
         fns = [raw[k] for k in p.track_of.tolist()]
         tracks = p.tracks
         datas = p.datas
@@ -338,8 +361,10 @@ class Player(FailedPublishes):
         while not self.stop.requested:
             # system time of the schedule's origin, for tools that compare arrival times
             sys_start = time.time_ns() + int((start - time.monotonic()) * 1e9)
-            say(f"loop {self.loop_index + 1} start_ns={sys_start} "
-                f"(system time of recorded {self.plan.t_start_ns} ns)")
+            say(
+                f"loop {self.loop_index + 1} start_ns={sys_start} "
+                f"(system time of recorded {self.plan.t_start_ns} ns)"
+            )
             done = self._play_once(start)
             if not done or not self.args.loop:
                 break
@@ -354,21 +379,29 @@ class Player(FailedPublishes):
         late = np.asarray(self.late) * 1e3
         lat = ""
         if len(late):
-            lat = (f"; behind schedule median {np.median(late):.2f} ms, "
-                   f"p99 {np.percentile(late, 99):.2f} ms, max {late.max():.2f} ms")
+            lat = (
+                f"; behind schedule median {np.median(late):.2f} ms, "
+                f"p99 {np.percentile(late, 99):.2f} ms, max {late.max():.2f} ms"
+            )
         what = "interrupted" if self.stop.requested else "finished"
         blocked = ""
         if self.blocked_count:
             on = ", ".join(sorted(self.blocked_topics))
-            blocked = (f"; blocked by lagging reliable subscribers {self.blocked_count} times, "
-                       f"{self.blocked_s:.2f} s in all (on {on})")
+            blocked = (
+                f"; blocked by lagging reliable subscribers {self.blocked_count} times, "
+                f"{self.blocked_s:.2f} s in all (on {on})"
+            )
         refused = ""
         if self.given_up:
             names = ", ".join(sorted(self.plan.tracks[k].out_name for k in self.given_up))
             refused = f"; not played (the middleware refuses the messages): {names}"
-        say(f"{what}: published {self.published} messages in {wall:.3f} s"
-            + (f" ({self.loop_index + 1} loops)" if self.args.loop else "") + lat + blocked
-            + refused)
+        say(
+            f"{what}: published {self.published} messages in {wall:.3f} s"
+            + (f" ({self.loop_index + 1} loops)" if self.args.loop else "")
+            + lat
+            + blocked
+            + refused
+        )
 
     def _final_ack(self, timeout: float = FINAL_ACK_TIMEOUT_S, quiet: bool = False) -> None:
         from rclpy.duration import Duration
@@ -382,6 +415,7 @@ class Player(FailedPublishes):
             if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
                 pending.append(tr.out_name)
         if pending and not quiet:
-            say(f"warning: not every reliable subscriber acknowledged everything within "
-                f"{timeout:g} s on {', '.join(pending)}")
-
+            say(
+                f"warning: not every reliable subscriber acknowledged everything within "
+                f"{timeout:g} s on {', '.join(pending)}"
+            )
