@@ -27,6 +27,8 @@ from typing import Any
 
 import yaml
 
+from mc_ros.util.errors import McRosError
+
 __all__ = [
     "SEPARATOR",
     "message_definition",
@@ -69,7 +71,7 @@ _PACKAGE_TYPENAME = re.compile(r"^([a-zA-Z0-9_]+)/(?:msg/|srv/)?([a-zA-Z0-9_]+)$
 _MSG_FIELD_TYPE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
 
 
-class MessageDefinitionNotFound(LookupError):
+class MessageDefinitionNotFound(McRosError, LookupError):
     """No ``.msg`` file for a type in any share directory."""
 
 

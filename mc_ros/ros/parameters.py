@@ -39,6 +39,7 @@ from rclpy.parameter import Parameter
 
 from mc_ros.bag.parameter_events import type_name
 from mc_ros.core.params import PARAM_SPECS, ParameterError, Params, load_params
+from mc_ros.util.errors import McRosError
 
 __all__ = [
     "MAX_COUNT",
@@ -301,7 +302,7 @@ def in_range(value: float, fp_range: FloatingPointRange) -> bool:
     return lo <= value <= hi
 
 
-class UnknownParameterError(ParameterNotDeclaredException):
+class UnknownParameterError(McRosError, ParameterNotDeclaredException):
     """A name the node does not declare (``''`` included); the message names it. A subclass of
     rclpy's exception, so that the parameter services answer with this message."""
 

@@ -14,6 +14,7 @@ from collections.abc import Callable
 from typing import Any
 
 from mc_ros.sim.base import Samples, check_budget, check_sample_count
+from mc_ros.util.errors import McRosError
 
 __all__ = ["OverBudget", "with_deadline", "DeadlineChunks", "CHUNK_MAX"]
 
@@ -21,7 +22,7 @@ __all__ = ["OverBudget", "with_deadline", "DeadlineChunks", "CHUNK_MAX"]
 CHUNK_MAX = 1 << 12
 
 
-class OverBudget(Exception):
+class OverBudget(McRosError):
     """An integration ran past its wall-clock deadline (raised from inside the right-hand side)."""
 
 

@@ -18,6 +18,7 @@ import scipy.sparse as sp
 
 from mc_ros.core.limits import KERNEL_EXP_CAP
 from mc_ros.core.params import Params
+from mc_ros.util.errors import McRosError
 
 __all__ = [
     "PopulationError",
@@ -66,7 +67,7 @@ N_CLUTCH = 240  #: clutch cells at resolution 1 (steady-state grid)
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(6)  #: cell-average quadrature
 
 
-class PopulationError(ValueError):
+class PopulationError(McRosError, ValueError):
     """Bad input for the population model; the message names the parameter."""
 
 

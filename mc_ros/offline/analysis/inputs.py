@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from mc_ros.core.params import PARAM_SPECS, ParameterError, Params
+from mc_ros.util.errors import McRosError
 
 __all__ = [
     "Recording",
@@ -58,7 +59,7 @@ ROLE_TYPES = {
 KNOWN_EXTRA = ("/parameter_events", "/diagnostics", "/clock", "/rosout", "/tf", "/tf_static")
 
 
-class RecordingInputError(ValueError):
+class RecordingInputError(McRosError, ValueError):
     """The input cannot be analysed (one line: path and cause)."""
 
 

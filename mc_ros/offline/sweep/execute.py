@@ -22,6 +22,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 
 from mc_ros.offline.sweep.run import PointSpec, Result, RunSpec, compute
+from mc_ros.util.errors import McRosError
 
 __all__ = [
     "SchedulerError",
@@ -39,7 +40,7 @@ Task = RunSpec | PointSpec
 OnResults = Callable[[list[Result]], None]
 
 
-class SchedulerError(Exception):
+class SchedulerError(McRosError):
     """The scheduler cannot be reached or the cluster cannot start (one line)."""
 
 

@@ -43,6 +43,7 @@ from mc_ros.offline.sweep.grid import Grid, derive_seed
 from mc_ros.offline.sweep.run import PointSpec, RunSpec, population_module
 from mc_ros.offline.sweep.store import STORE_FORMAT, SweepStore, SweepStoreError
 from mc_ros.util.cli_types import OneLineParser, add_parameter_options, count, parse_args, positive
+from mc_ros.util.errors import McRosError
 from mc_ros.util.progress import Progress
 
 __all__ = ["main", "build_parser", "SweepError", "Sweep", "plan"]
@@ -50,7 +51,7 @@ __all__ = ["main", "build_parser", "SweepError", "Sweep", "plan"]
 MODELS = ("stochastic", "meanfield", "population")
 
 
-class SweepError(Exception):
+class SweepError(McRosError):
     """Bad command-line input; the message is printed as one line."""
 
 

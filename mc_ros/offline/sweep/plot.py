@@ -18,6 +18,7 @@ import numpy as np
 
 from mc_ros.core.params import PARAM_SPECS, Params
 from mc_ros.offline.sweep.run import CLASS_CODES, PHASE_CODES
+from mc_ros.util.errors import McRosError
 
 __all__ = ["PlotError", "plot_store", "majority_class", "paper_phases"]
 
@@ -33,7 +34,7 @@ CLASS_COLOURS = {
 }
 
 
-class PlotError(Exception):
+class PlotError(McRosError):
     """The store cannot be drawn (one line)."""
 
 

@@ -46,6 +46,7 @@ from mc_ros.offline.sweep.run import (
     TRAJECTORY_CODES,
     Result,
 )
+from mc_ros.util.errors import McRosError
 
 __all__ = [
     "SweepStore",
@@ -63,7 +64,7 @@ LOCK_NAME = ".mc_sweep.lock"
 _CONCURRENCY = 64
 
 
-class SweepStoreError(Exception):
+class SweepStoreError(McRosError):
     """The store cannot be used for this sweep (one line: path and why)."""
 
 

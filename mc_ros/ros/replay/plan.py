@@ -21,6 +21,7 @@ import yaml
 
 from mc_ros.bag.payloads import check_payloads, definition_for
 from mc_ros.bag.streams import resolve_topic
+from mc_ros.util.errors import McRosError
 
 __all__ = [
     "ReplayError",
@@ -62,7 +63,7 @@ _LIVELINESS = {
 }
 
 
-class ReplayError(Exception):
+class ReplayError(McRosError):
     """Nothing can be played; the message is one line for the user (exit status 2)."""
 
 
