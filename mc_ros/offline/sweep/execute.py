@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import signal
+import threading
 import traceback
 import uuid
 from collections.abc import Callable, Iterator, Sequence
@@ -80,6 +82,20 @@ def run_in_process(
 
 
 @contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored while child processes are started (they inherit it), then restored;
+    nothing to do outside the main thread, where signals cannot be set."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+@contextlib.contextmanager
 def dask_client(
     scheduler: str | None, *, workers: int, dashboard_address: str | None, connect_timeout_s: float
 ) -> Iterator[object]:
@@ -92,14 +108,17 @@ def dask_client(
     try:
         if scheduler is None:
             try:
-                cluster = LocalCluster(
-                    n_workers=workers,
-                    threads_per_worker=1,
-                    processes=True,
-                    host="127.0.0.1",
-                    dashboard_address=dashboard_address,
-                    silence_logs=logging.ERROR,
-                )
+                # Ctrl-C reaches the whole process group: the workers inherit SIGINT ignored,
+                # so only this process reacts (one line) and shuts the cluster down.
+                with _sigint_ignored():
+                    cluster = LocalCluster(
+                        n_workers=workers,
+                        threads_per_worker=1,
+                        processes=True,
+                        host="127.0.0.1",
+                        dashboard_address=dashboard_address,
+                        silence_logs=logging.ERROR,
+                    )
             except Exception as exc:  # noqa: BLE001 - one line, not a traceback
                 raise SchedulerError(
                     f"cannot start a local Dask cluster: {type(exc).__name__}: {exc}"
