@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>mc_ros</name>
-  <version>0.2.0</version>
+  <version>0.3.0</version>
   <description>Monte Carlo simulation and stability analysis of a stochastic model, with a thin ROS 2 node, MCAP recording and offline analysis tools.</description>
   <maintainer email="mc_ros@example.com">mc_ros maintainers</maintainer>
   <license>Apache-2.0</license>

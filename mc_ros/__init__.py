@@ -1,22 +1,77 @@
 """mc_ros: the motor-clutch model of focal adhesions as a live ROS 2 instrument.
 
-Layers, each importing only those before it (docs/architecture.md):
+The front door: the names a notebook or script needs, importable from ``mc_ros`` itself.
 
-* :mod:`mc_ros.core` -- parameters, the paper's mean-field model and its stability analysis
-  (numpy/scipy);
-* :mod:`mc_ros.sim` -- the simulators: the per-molecule stochastic kernel (numba) and the
-  mean-field twin, with one streaming interface;
+>>> import mc_ros
+>>> p = mc_ros.Params(N_c=10.0)                                  # parameters, SI units
+>>> sim = mc_ros.make_simulator("stochastic", p, seed=1)         # or "meanfield", "population"
+>>> samples = sim.advance(1.0)                                   # 1 s of simulated time
+>>> bag = mc_ros.read_bag("test/data/sim_node_session")          # doctest: +SKIP
+>>> result = mc_ros.analyze("test/data/sim_node_session")        # doctest: +SKIP
+
+``import mc_ros`` is cheap: each name is imported from its module on first use (numba, scipy,
+mcap, matplotlib load only then). The layers behind it, each importing only those before it
+(docs/architecture.md):
+
+* :mod:`mc_ros.util` -- helpers with no science in them (the error root);
+* :mod:`mc_ros.core` -- parameters, the paper's mean-field model and its stability analysis,
+  the population model (numpy/scipy);
+* :mod:`mc_ros.sim` -- the simulators: the per-molecule stochastic kernel (numba), the
+  mean-field and population twins, with one streaming interface;
 * :mod:`mc_ros.bag` -- rosbag2-compatible MCAP recording and reading (no rclpy);
 * :mod:`mc_ros.offline` -- offline analysis and the command-line tools (no rclpy);
 * :mod:`mc_ros.ros` -- the rclpy glue: ``sim_node`` and the player ``mc_replay``.
 
-Nothing imports :mod:`mc_ros.ros`. The 0.1 module paths (``mc_ros.simulator``, ...) still
-import through 0.2.x (:mod:`mc_ros._compat`).
+Nothing imports :mod:`mc_ros.ros`, and this module imports no layer until a name is used.
 """
 
-from mc_ros import _compat
+__version__ = "0.3.0"
 
-__version__ = "0.2.0"
-__all__ = ["__version__"]
+#: name -> the module that defines it (imported on first use of the name).
+_EXPORTS: dict[str, str] = {
+    "McRosError": "mc_ros.util.errors",
+    "Params": "mc_ros.core.params",
+    "ParameterError": "mc_ros.core.params",
+    "make_simulator": "mc_ros.sim",
+    "read_bag": "mc_ros.bag",
+    "analyze": "mc_ros.offline.analysis",
+    "load_recording": "mc_ros.offline.analysis",
+    "recording_from_arrays": "mc_ros.offline.analysis",
+}
 
-_compat.install()
+__all__ = [
+    "__version__",
+    "McRosError",
+    "Params",
+    "ParameterError",
+    "make_simulator",
+    "read_bag",
+    "analyze",
+    "load_recording",
+    "recording_from_arrays",
+]  # the names of _EXPORTS (test/test_front_door.py checks), written out for static tools
+
+TYPE_CHECKING = False  # typing.TYPE_CHECKING without importing typing (mypy knows the name)
+if TYPE_CHECKING:  # for type checkers only: at run time the names come from __getattr__
+    from mc_ros.bag import read_bag
+    from mc_ros.core.params import ParameterError, Params
+    from mc_ros.offline.analysis import analyze, load_recording, recording_from_arrays
+    from mc_ros.sim import make_simulator
+    from mc_ros.util.errors import McRosError
+
+
+def __getattr__(name: str) -> object:
+    """Import an exported name from its module on first use (PEP 562), then keep it here."""
+    try:
+        module = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module 'mc_ros' has no attribute {name!r}") from None
+    import importlib
+
+    value = vars(importlib.import_module(module))[name]
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted((set(globals()) - {"TYPE_CHECKING"}) | set(__all__))

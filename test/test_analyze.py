@@ -445,7 +445,7 @@ def test_no_rclpy_in_offline_modules():
     code = (
         "import sys; import mc_ros.offline.mc_analyze, mc_ros.offline.analysis.report; "
         "import mc_ros.offline.session; "
-        "from mc_ros.analysis import analyze, recording_from_arrays; import numpy as np; "
+        "from mc_ros import analyze, recording_from_arrays; import numpy as np; "
         "t = np.arange(1, 401) * 0.005; "
         "analyze(recording_from_arrays(t, {'x_c': np.sin(t)}), predict_=False); "
         "assert 'rclpy' not in sys.modules, 'rclpy imported'"

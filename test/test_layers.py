@@ -5,9 +5,10 @@ Two checks:
 * **static**: every ``import`` / ``from ... import`` statement of every module under mc_ros/
   (an ``ast`` walk, so imports inside functions and relative imports count too, and so do
   ``importlib.import_module("...")`` calls with a literal name), resolved to a full module
-  name (a 0.1 alias such as ``mc_ros.node`` to its new home) and judged by package prefix;
+  name and judged by package prefix; imports under ``if TYPE_CHECKING:`` are marked as such;
 * **runtime**: the main modules, each imported in a fresh interpreter, do not load the
-  packages their layer must not use (what a user pays at start-up).
+  packages their layer must not use (what a user pays at start-up); ``import mc_ros`` (the
+  front door, lazy) loads no layer at all.
 
 Each failure lists every violation as ``file:line: importer imports target``.
 """
@@ -24,15 +25,13 @@ from pathlib import Path
 
 import pytest
 
-from mc_ros._compat import new_name
-
 REPO = Path(__file__).resolve().parent.parent
 PKG = REPO / "mc_ros"
 
 #: The layer packages, bottom first: a module may import its own layer and those before it.
 LAYERS = ("util", "core", "sim", "bag", "offline", "ros")
-#: Outside the layer order, but they must not import mc_ros.ros (the alias table holds strings).
-EXEMPT = ("mc_ros", "mc_ros._compat")
+#: Outside the layer order: the front door, which imports its names lazily (on first use).
+EXEMPT = ("mc_ros",)
 
 ROS_MSGS = (
     "std_msgs",
@@ -64,8 +63,9 @@ class Import:
     path: Path
     line: int
     importer: str  # module name of the file
-    target: str  # full module name imported (an mc_ros alias resolved to its new name)
+    target: str  # full module name imported
     names: tuple[str, ...] = ()  # for ``from target import names``
+    type_only: bool = False  # under ``if TYPE_CHECKING:`` (never executed)
 
     def __str__(self) -> str:
         what = f"{self.target} ({', '.join(self.names)})" if self.names else self.target
@@ -84,11 +84,6 @@ def package_modules() -> frozenset[str]:
     return frozenset(module_name(p) for p in PKG.rglob("*.py"))
 
 
-def _resolve(name: str) -> str:
-    """An mc_ros 0.1 path to its 0.2 home; anything else unchanged."""
-    return (new_name(name) or name) if name.startswith("mc_ros.") else name
-
-
 def _from_base(importer: str, path: Path, node: ast.ImportFrom) -> str:
     """The absolute module of ``from [.]*module import ...``."""
     if not node.level:
@@ -98,22 +93,37 @@ def _from_base(importer: str, path: Path, node: ast.ImportFrom) -> str:
     return ".".join(base + ([node.module] if node.module else []))
 
 
+def _type_checking_nodes(tree: ast.AST) -> set[int]:
+    """ids of the nodes in the bodies of ``if TYPE_CHECKING:`` / ``if typing.TYPE_CHECKING:``."""
+    inside: set[int] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and (
+            (isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING")
+            or (isinstance(node.test, ast.Attribute) and node.test.attr == "TYPE_CHECKING")
+        ):
+            inside |= {id(n) for stmt in node.body for n in ast.walk(stmt)}
+    return inside
+
+
 def _imports_of(path: Path, source: str | None = None) -> list[Import]:
     """Every import in the module at ``path`` (or in ``source``, as if it were that file)."""
     importer = module_name(path)
     found = []
     text = path.read_text() if source is None else source
-    for node in ast.walk(ast.parse(text, str(path))):
+    tree = ast.parse(text, str(path))
+    typing_only = _type_checking_nodes(tree)
+    for node in ast.walk(tree):
+        t = id(node) in typing_only
         if isinstance(node, ast.Import):
-            found += [Import(path, node.lineno, importer, _resolve(a.name)) for a in node.names]
+            found += [Import(path, node.lineno, importer, a.name, (), t) for a in node.names]
         elif isinstance(node, ast.ImportFrom):
-            base = _resolve(_from_base(importer, path, node))
+            base = _from_base(importer, path, node)
             for alias in node.names:
-                sub = _resolve(f"{base}.{alias.name}")
+                sub = f"{base}.{alias.name}"
                 if sub in package_modules():  # ``from mc_ros.bag import reader``: a module
-                    found.append(Import(path, node.lineno, importer, sub))
+                    found.append(Import(path, node.lineno, importer, sub, (), t))
                 else:
-                    found.append(Import(path, node.lineno, importer, base, (alias.name,)))
+                    found.append(Import(path, node.lineno, importer, base, (alias.name,), t))
         elif (
             isinstance(node, ast.Call)
             and node.args
@@ -127,7 +137,7 @@ def _imports_of(path: Path, source: str | None = None) -> list[Import]:
                 )
             )
         ):
-            found.append(Import(path, node.lineno, importer, _resolve(node.args[0].value)))
+            found.append(Import(path, node.lineno, importer, node.args[0].value))
     return found
 
 
@@ -184,11 +194,15 @@ def ros_imports_offline(imports: Iterable[Import]) -> list[Import]:
 
 
 def exempt_imports_layer(imports: Iterable[Import]) -> list[Import]:
-    """mc_ros/__init__.py and _compat.py are imported by every module: they import no layer."""
+    """mc_ros/__init__.py is imported by every module: it imports no layer, except for type
+    checkers (``if TYPE_CHECKING:``); its names are imported on first use (``__getattr__``)."""
     return [
         imp
         for imp in imports
-        if imp.importer in EXEMPT and imp.target.startswith("mc_ros.") and imp.target not in EXEMPT
+        if imp.importer in EXEMPT
+        and imp.target.startswith("mc_ros.")
+        and imp.target not in EXEMPT
+        and not imp.type_only
     ]
 
 
@@ -232,13 +246,11 @@ def test_the_walk_sees_the_package():
     assert {"numpy", "rclpy", "mc_ros.core.params"} <= targets
 
 
-def test_resolution_of_relative_and_alias_imports():
+def test_resolution_of_relative_imports():
     here = PKG / "offline" / "analysis" / "x.py"
     tree = ast.parse("from ..session import a\nfrom . import core\nfrom ... import ros\n")
     bases = [_from_base("mc_ros.offline.analysis.x", here, n) for n in tree.body]
     assert bases == ["mc_ros.offline.session", "mc_ros.offline.analysis", "mc_ros"]
-    assert _resolve("mc_ros.node") == "mc_ros.ros.node"
-    assert _resolve("mc_ros.recording.reader") == "mc_ros.bag.reader"
 
 
 def test_the_rules_catch_a_bad_module():
@@ -248,7 +260,7 @@ def test_the_rules_catch_a_bad_module():
         "def f():\n"
         "    import rclpy.serialization\n"  # 3: ROS in core, inside a function
         "    from ..bag import reader\n"  # 4: a later layer, relative
-        "    from mc_ros.node import main\n"  # 5: mc_ros.ros through its 0.1 alias
+        "    from mc_ros.ros.node import main\n"  # 5: mc_ros.ros
         "    from mc_ros.core.params import _private\n"  # 6: private, another module
         "    importlib.import_module('matplotlib.pyplot')\n"  # 7: literal dynamic import
     )
@@ -261,6 +273,10 @@ def test_the_rules_catch_a_bad_module():
     ros = _imports_of(PKG / "ros" / "x.py", "from mc_ros.offline import session\n")
     assert lines(ros_imports_offline(ros)) == [1] and not layer_order(ros)
     assert str(imports[1]) == "mc_ros/core/x.py:3: mc_ros.core.x imports rclpy.serialization"
+    door = "if TYPE_CHECKING:\n    from mc_ros.sim import make_simulator\nimport mc_ros.bag\n"
+    front = _imports_of(PKG / "__init__.py", door)
+    assert sorted((imp.line, imp.type_only) for imp in front) == [(2, True), (3, False)]
+    assert lines(exempt_imports_layer(front)) == [3]
 
 
 def test_every_module_is_in_a_layer_package():
@@ -281,9 +297,7 @@ def test_ros_does_not_import_offline():
 
 
 def test_exempt_modules_import_no_layer():
-    _report(
-        exempt_imports_layer(all_imports()), "mc_ros/__init__.py or _compat.py importing a layer"
-    )
+    _report(exempt_imports_layer(all_imports()), "mc_ros/__init__.py importing a layer")
 
 
 @pytest.mark.parametrize("layer", [layer for layer in LAYERS if FORBIDDEN_THIRD_PARTY[layer]])
@@ -312,6 +326,8 @@ def test_no_private_names_imported_across_modules():
 #: rule, plus start-up promises: mc_stability / mc_phase_diagram never load numba or mcap,
 #: and mc_replay loads rclpy only once playing starts (argument and bag errors need no ROS).
 RUNTIME_EXTRA: dict[str, tuple[str, ...]] = {
+    "mc_ros": ("numpy", "scipy", "numba", "matplotlib", "dask", "mcap", *ROS)
+    + tuple(f"mc_ros.{layer}" for layer in LAYERS),
     "mc_ros.core": (),
     "mc_ros.core.params": (),
     "mc_ros.core.model": (),
@@ -331,6 +347,8 @@ RUNTIME_EXTRA: dict[str, tuple[str, ...]] = {
 
 
 def _runtime_forbidden(module: str) -> tuple[str, ...]:
+    if module in EXEMPT:  # the front door: its own list
+        return RUNTIME_EXTRA[module]
     layer = layer_of(module)
     assert layer is not None, module
     return tuple(dict.fromkeys(FORBIDDEN_THIRD_PARTY[layer] + RUNTIME_EXTRA[module]))
