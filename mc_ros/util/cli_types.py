@@ -15,6 +15,7 @@ __all__ = [
     "non_negative",
     "count",
     "add_parameter_options",
+    "parameter_overrides",
     "parse_args",
     "OneLineParser",
 ]
@@ -65,9 +66,14 @@ def count(name: str = "") -> Callable[[str], int]:
     return conv
 
 
-def add_parameter_options(ap: argparse.ArgumentParser, what: str) -> None:
-    """``--params-file PATH|PRESET`` and repeatable ``-p/--param NAME=VALUE`` (SI units), the
-    model parameters of a tool; ``what`` says which, e.g. "start parameters"."""
+def add_parameter_options(
+    ap: argparse.ArgumentParser, what: str, *, positional: bool = False
+) -> None:
+    """The one parameter convention of the offline tools: ``--params-file PATH|PRESET`` and
+    repeatable ``-p/--param NAME=VALUE`` (SI units); ``what`` says which parameters, e.g.
+    "start parameters". ``positional`` also accepts ``name=value`` words (the older spelling
+    of mc_stability, mc_simulate and mc_phase_diagram). :func:`parameter_overrides` gives
+    them all, in order: positional words first, then each ``-p``."""
     ap.add_argument(
         "--params-file",
         metavar="PATH|PRESET",
@@ -80,8 +86,21 @@ def add_parameter_options(ap: argparse.ArgumentParser, what: str) -> None:
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help=f"{what}: override in SI units (repeatable)",
+        help=f"{what}: override in SI units, e.g. -p v_u=1.2e-6 (repeatable)",
     )
+    if positional:
+        ap.add_argument(
+            "overrides",
+            nargs="*",
+            default=[],
+            metavar="name=value",
+            help="the same overrides as -p, as plain words",
+        )
+
+
+def parameter_overrides(args: argparse.Namespace) -> list[str]:
+    """The ``NAME=VALUE`` overrides of :func:`add_parameter_options`: positional, then ``-p``."""
+    return [*vars(args).get("overrides", []), *args.param]
 
 
 def parse_args(

@@ -1,0 +1,96 @@
+"""The one entry wrapper of every mc_ros command-line tool (no ROS import).
+
+``@console_main("mc_tool")`` on ``main(argv=None) -> int`` gives every tool the same contract:
+
+* an :class:`~mc_ros.util.errors.McRosError` (bad input, a file that cannot be read or
+  written) -> one line ``mc_tool: error: MESSAGE`` on stderr, exit status 2 (the status of
+  argparse's usage errors too);
+* Ctrl-C (``KeyboardInterrupt``) -> one line ``mc_tool: interrupted`` (or the tool's own
+  sentence), exit status 130;
+* the reader of stdout going away (``mc_tool ... | head``) -> quiet, exit status 141 (as a
+  shell reports a process ended by SIGPIPE);
+* anything else is a bug and keeps its traceback.
+
+The wrapped ``main`` still takes ``argv`` and returns the status, so tests call it in-process.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import sys
+from collections.abc import Callable, Sequence
+
+from mc_ros.util.errors import McRosError
+
+__all__ = [
+    "console_main",
+    "run_console",
+    "error_line",
+    "EXIT_USAGE",
+    "EXIT_INTERRUPTED",
+    "EXIT_BROKEN_PIPE",
+]
+
+#: Exit status of bad input (argparse's usage errors and every McRosError).
+EXIT_USAGE = 2
+#: Exit status after Ctrl-C (128 + SIGINT).
+EXIT_INTERRUPTED = 130
+#: Exit status when stdout's reader went away (128 + SIGPIPE).
+EXIT_BROKEN_PIPE = 141
+
+Main = Callable[[list[str] | None], int | None]
+
+
+def error_line(prog: str, exc: BaseException) -> str:
+    """``prog: error: message`` on one line (a multi-line message is joined with "; ")."""
+    text = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+    return f"{prog}: error: {text or type(exc).__name__}"
+
+
+def _quiet_stdout() -> None:
+    """After a broken pipe: point stdout at /dev/null so that the interpreter's final flush
+    does not raise again (the recipe of Python's signal documentation)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
+def run_console(
+    main: Main, prog: str, argv: Sequence[str] | None = None, *, interrupted: str = "interrupted"
+) -> int:
+    """Run ``main(argv)`` under the contract of the module docstring; the exit status."""
+    try:
+        status = main(None if argv is None else list(argv))
+        sys.stdout.flush()
+    except McRosError as exc:
+        print(error_line(prog, exc), file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"{prog}: {interrupted}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        _quiet_stdout()
+        return EXIT_BROKEN_PIPE
+    except SystemExit as exc:  # argparse: --help (0) or a usage error (2, its line printed)
+        if exc.code is None or isinstance(exc.code, int):
+            return int(exc.code or 0)
+        print(f"{prog}: {exc.code}", file=sys.stderr)
+        return 1
+    return int(status or 0)
+
+
+def console_main(prog: str, *, interrupted: str = "interrupted") -> Callable[[Main], Main]:
+    """Decorator: ``main(argv=None) -> int`` run by :func:`run_console` as ``prog``;
+    ``interrupted`` is the sentence after ``prog:`` on Ctrl-C."""
+
+    def wrap(main: Main) -> Main:
+        @functools.wraps(main)
+        def entry(argv: list[str] | None = None) -> int:
+            return run_console(main, prog, argv, interrupted=interrupted)
+
+        return entry
+
+    return wrap
