@@ -38,6 +38,8 @@ from mc_ros.core import model
 from mc_ros.core.labels import TrajectoryKind
 from mc_ros.core.params import PARAM_SPECS, ParameterError, Params, load_params, parse_overrides
 from mc_ros.offline import plots
+from mc_ros.util.cli import console_main
+from mc_ros.util.cli_types import OneLineParser, add_parameter_options, parameter_overrides
 from mc_ros.util.progress import Progress
 
 EXIT_USAGE = 2
@@ -213,15 +215,14 @@ def figure_specs(n: int) -> dict:
     }
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
+def build_parser() -> argparse.ArgumentParser:
+    ap = OneLineParser(
         prog="mc_phase_diagram",
         description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="\n\n".join(__doc__.split("\n\n")[1:]),
     )
-    ap.add_argument("overrides", nargs="*", metavar="name=value", help="SI parameter overrides")
-    ap.add_argument("--params-file", metavar="YAML", help="ROS 2 parameter file or preset name")
+    add_parameter_options(ap, "parameters", positional=True)
     ap.add_argument(
         "--figure",
         action="append",
@@ -252,18 +253,19 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--out", default="phase_diagrams", help="output directory")
     ap.add_argument("--no-plot", action="store_true", help="write data only")
-    args = ap.parse_args(argv)
+    return ap
+
+
+@console_main("mc_phase_diagram")
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     if args.points is None:
         args.points = DEFAULT_POINTS[args.theory]
     if args.theory == "population":
         return population_main(args)
-    try:
-        if args.points < 2 or args.points > 4000:
-            raise ParameterError(f"--points = {args.points} out of range [2, 4000]")
-        jobs = _jobs(args)
-    except (ParameterError, ValueError) as exc:
-        print(f"mc_phase_diagram: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+    if args.points < 2 or args.points > 4000:
+        raise ParameterError(f"--points = {args.points} out of range [2, 4000]")
+    jobs = _jobs(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for name, (p, (xn, xs), (yn, ys), title) in jobs.items():
@@ -354,14 +356,15 @@ def _population_plane(args) -> tuple[Params, np.ndarray, np.ndarray, str]:
         )
     if args.processes < 1:
         raise ParameterError(f"--processes = {args.processes} must be >= 1")
-    p, _ = load_params(args.params_file, args.overrides)
+    p, _ = load_params(args.params_file, parameter_overrides(args))
     n = args.points
     if not (args.x or args.y):
         return p, np.linspace(0.5, 15.0, n), np.linspace(0.1e-6, 9.26e-6, n), "fig3a"
     if not (args.x and args.y) or args.x[0] != "N_c" or args.y[0] != "v_u":
         raise ParameterError("--theory population: give --x N_c LO HI --y v_u LO HI")
     (_, x0, x1), (_, y0, y1) = args.x, args.y
-    lo_x, hi_x, lo_y, hi_y = float(x0), float(x1), float(y0), float(y1)
+    lo_x, hi_x = _bound("--x", x0), _bound("--x", x1)
+    lo_y, hi_y = _bound("--y", y0), _bound("--y", y1)
     if not (0 < lo_x < hi_x and 0 < lo_y < hi_y and math.isfinite(hi_x * hi_y)):
         raise ParameterError("--theory population: need 0 < LO < HI on both axes")
     return p, np.linspace(lo_x, hi_x, n), np.linspace(lo_y, hi_y, n), "N_c_v_u"
@@ -369,11 +372,7 @@ def _population_plane(args) -> tuple[Params, np.ndarray, np.ndarray, str]:
 
 def population_main(args) -> int:
     """``mc_phase_diagram --theory population``."""
-    try:
-        p, N_c, v_u, plane = _population_plane(args)
-    except (ParameterError, ValueError) as exc:
-        print(f"mc_phase_diagram: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+    p, N_c, v_u, plane = _population_plane(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     data = population_compute(p, N_c, v_u, args.processes)
@@ -400,14 +399,22 @@ def population_main(args) -> int:
     return 0
 
 
+def _bound(option: str, text: str) -> float:
+    """An axis end of ``--x``/``--y`` as a number (ParameterError naming it otherwise)."""
+    try:
+        return float(text)
+    except ValueError:
+        raise ParameterError(f"{option}: {text!r} is not a number") from None
+
+
 def _jobs(args) -> dict:
     if args.x or args.y:
         if not (args.x and args.y):
             raise ParameterError("--x and --y go together")
-        p, _ = load_params(args.params_file, args.overrides)
+        p, _ = load_params(args.params_file, parameter_overrides(args))
         axes = []
         for name, lo, hi in (args.x, args.y):
-            lo_f, hi_f = float(lo), float(hi)
+            lo_f, hi_f = _bound(f"axis {name}", lo), _bound(f"axis {name}", hi)
             if not (math.isfinite(lo_f) and math.isfinite(hi_f) and lo_f < hi_f):
                 raise ParameterError(f"axis {name}: need finite LO < HI, got {lo} {hi}")
             _si_axes(p, {name: np.array([lo_f])})
@@ -428,7 +435,7 @@ def _jobs(args) -> dict:
             p, xa, ya, title = specs[k]
             if args.params_file:
                 p = load_params(args.params_file)[0]
-            p = p.replace(**parse_overrides(args.overrides))
+            p = p.replace(**parse_overrides(parameter_overrides(args)))
             jobs[k] = (p, xa, ya, title)
     return jobs
 
