@@ -3,7 +3,8 @@
 Examples::
 
     mc_simulate --duration 60 --out run.npz                       # Table 1 defaults
-    mc_simulate N_c=10 v_u=6.17e-7 --duration 30 --out run.csv    # overrides in SI units
+    mc_simulate -p N_c=10 -p v_u=6.17e-7 --duration 30 --out run.csv  # overrides in SI units
+    mc_simulate N_c=10 v_u=6.17e-7 --duration 30 --out run.csv    # the same, as plain words
     mc_simulate --params-file stochastic_cycles --duration 120 --out cycles.npz
     mc_simulate --model meanfield N_c=4 --duration 5 --out lc.npz
     mc_simulate --model meanfield N_c=10 v_u=6e-7 --duration 20 --change 10:v_u=1.2e-6 --out s.mcap
@@ -35,11 +36,18 @@ from pathlib import Path
 import numpy as np
 
 from mc_ros.bag.parameter_events import event_value
-from mc_ros.core.params import PARAM_SPECS, ParameterError, Params, load_params
+from mc_ros.core.params import PARAM_SPECS, Params, load_params
 from mc_ros.offline.run_settings import add_run_options, run_settings
 from mc_ros.offline.schedule import normalize_schedule, parse_schedule_text, run_schedule
 from mc_ros.sim import SAMPLE_FIELDS, Samples, make_simulator
-from mc_ros.util.cli_types import OneLineParser, count, parse_args, positive
+from mc_ros.util.cli import console_main
+from mc_ros.util.cli_types import (
+    OneLineParser,
+    add_parameter_options,
+    count,
+    parameter_overrides,
+    positive,
+)
 from mc_ros.util.errors import McRosError
 from mc_ros.util.progress import Progress
 
@@ -176,17 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
         "traction [N] (sum of clutch forces, signed), substrate_displacement [m] "
         "(traction / k_s), filament_position [m].",
     )
-    ap.add_argument(
-        "overrides",
-        nargs="*",
-        metavar="name=value",
-        help="parameter override in SI units, e.g. N_c=10 v_u=6.17e-7 (m/s)",
-    )
-    ap.add_argument(
-        "--params-file",
-        metavar="PATH|PRESET",
-        help="ROS 2 parameter YAML file or preset name from config/ (e.g. stochastic_cycles)",
-    )
+    add_parameter_options(ap, "parameters", positional=True)
     ap.add_argument(
         "--duration",
         type=positive("duration"),
@@ -231,7 +229,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def run(args) -> dict:
     """Run from parsed arguments; returns a summary dict. Raises SimulateError/ParameterError."""
-    params, extra = load_params(args.params_file, args.overrides)
+    params, extra = load_params(args.params_file, parameter_overrides(args))
     rs = run_settings(
         extra,
         models=SIM_MODELS,
@@ -325,15 +323,9 @@ def run(args) -> dict:
     }
 
 
-def main(argv=None) -> int:
-    args, status = parse_args(build_parser(), argv)
-    if args is None:
-        return status
-    try:
-        summary = run(args)
-    except (ParameterError, SimulateError) as exc:
-        print(f"mc_simulate: error: {exc}", file=sys.stderr)
-        return 2
+@console_main("mc_simulate")
+def main(argv: list[str] | None = None) -> int:
+    summary = run(build_parser().parse_args(argv))
     m = summary["means"]
     line = (
         f"{summary['model']}: {summary['samples']} samples to t = {summary['t_end']:g} s, "
