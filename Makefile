@@ -49,7 +49,7 @@ run: $(STAMP)
 test: $(STAMP)
 	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(VPY) -m pytest -q test
 
-# Markers `ros` and `slow` are set by test/conftest.py (CONTRIBUTING.md).
+# Markers `ros` and `slow` are set in each test file (CONTRIBUTING.md).
 test-fast: $(STAMP)
 	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(VPY) -m pytest -q -m "not ros and not slow" test
 

@@ -18,12 +18,16 @@ and ``env=ros_env``.  Stop them with SIGINT and wait; the ``ros_procs``
 fixture does that for you and escalates only if a child hangs.  Never
 SIGKILL a ROS process unless you must: it leaves /dev/shm/fastrtps_* behind.
 
-Markers (registered in pytest.ini, set here so that no test file needs them):
-``ros`` on every test of :data:`ROS_MODULES` and every test that uses ``ros_procs``;
-``slow`` on the tests of :data:`SLOW_TESTS`. ``make test-fast`` runs
-``-m "not ros and not slow"`` (CONTRIBUTING.md).
+Markers (registered in pytest.ini) are set in each test file: ``pytestmark = pytest.mark.ros``
+for a whole file, ``@pytest.mark.ros`` / ``@pytest.mark.slow`` for one test, ``pytest.param(...,
+marks=pytest.mark.slow)`` for one parametrization. ``ros``: the test starts rclpy nodes or ROS
+child processes; collection fails if such a test lacks it (:func:`ros_reason`). ``slow``: more
+than ~10 s (call or setup) on the reference machine (2 cores, shared), from ``pytest
+--durations``. ``make test-fast`` runs ``-m "not ros and not slow"`` (CONTRIBUTING.md).
 """
 
+import ast
+import functools
 import os
 import random
 import signal
@@ -49,57 +53,116 @@ os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)
 os.environ.pop("ROS_LOCALHOST_ONLY", None)
 
 
-#: Test modules that start rclpy nodes or ROS child processes (sim_node, mc_replay, probes).
-#: test_analyze and test_recording only call rclpy.serialization (no node): not here.
-ROS_MODULES = frozenset(
-    {
-        "test_node.py",
-        "test_node_parameter_events.py",
-        "test_node_reliability.py",
-        "test_replay.py",
-        "test_ros_discovery.py",
-        "test_colcon_install.py",
-        "test_make_run.py",
+#: Fixtures that start rclpy nodes or ROS child processes: a test using one needs ``ros``.
+ROS_FIXTURES = frozenset({"ros_procs", "probe"})
+#: Imported modules that make nodes or ROS processes (rclpy.serialization alone makes none).
+ROS_IMPORTS = ("rclpy", "sim_node_harness", "ros_probe")
+ROS_IMPORTS_WITHOUT_NODES = ("rclpy.serialization",)
+
+
+def _runs_ros_module(seq):
+    """``[..., "-m", "mc_ros.ros...", ...]``: an argv that runs a ROS program."""
+    texts = [e.value if isinstance(e, ast.Constant) else None for e in seq]
+    return any(
+        a == "-m" and isinstance(b, str) and (b == "mc_ros.ros" or b.startswith("mc_ros.ros."))
+        for a, b in zip(texts, texts[1:])
+    )
+
+
+def _names_ros(node):
+    """Whether ``node`` (a module's top-level statement or a function) itself imports what
+    makes ROS nodes (:data:`ROS_IMPORTS`) or runs a ROS program (an argv ``-m mc_ros.ros...``,
+    a path ``.../ros_probe.py``)."""
+    for sub in ast.walk(node):
+        if isinstance(sub, (ast.List, ast.Tuple)) and _runs_ros_module(sub.elts):
+            return True
+        if isinstance(sub, ast.Call) and _runs_ros_module(sub.args):
+            return True
+        if isinstance(sub, ast.Constant) and isinstance(sub.value, str):
+            if sub.value.endswith("ros_probe.py"):
+                return True
+            continue
+        if isinstance(sub, ast.Import):
+            modules = [a.name for a in sub.names]
+        elif isinstance(sub, ast.ImportFrom) and not sub.level:
+            modules = [sub.module or ""]
+        else:
+            continue
+        for module in modules:
+            without = any(
+                module == m or module.startswith(m + ".") for m in ROS_IMPORTS_WITHOUT_NODES
+            )
+            if module.split(".")[0] in ROS_IMPORTS and not without:
+                return True
+    return False
+
+
+@functools.cache
+def _ros_names_of_module(path):
+    """(whether the module is ROS at its top level, the names of its functions that are):
+    a function is ROS if it imports or names ROS itself or calls (by name) a function of the
+    module that is -- tests, helpers and fixtures alike."""
+    tree = ast.parse(Path(path).read_text(), str(path))
+    funcs = {n.name: n for n in tree.body if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))}
+    top = any(
+        _names_ros(n)
+        for n in tree.body
+        if not isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef))
+    )
+    calls = {
+        name: {
+            c.func.id
+            for c in ast.walk(f)
+            if isinstance(c, ast.Call) and isinstance(c.func, ast.Name) and c.func.id in funcs
+        }
+        for name, f in funcs.items()
     }
-)
-
-#: Tests that take more than ~10 s (call or setup) on the reference machine (2 cores, shared),
-#: from ``pytest --durations=40`` of the whole suite (2026-12-16: 434 s in all; seconds in the
-#: comments). ``file::name`` marks every parametrization, ``file::name[id]`` one of them.
-SLOW_TESTS = frozenset(
-    {
-        "test_model.py::test_solvers_agree_on_the_limit_cycle",  # 77
-        "test_analyze.py::test_sim_node_recording_table_and_report",  # 27
-        "test_colcon_install.py::test_colcon_sim_node_runs_and_publishes",  # 24
-        "test_simulate_changes.py::test_change_in_npz_output_and_bad_changes",  # 23
-        "test_node.py::test_extreme_parameters_slow_the_stream_never_freeze_the_node"
-        "[meanfield-extreme0]",  # 14
-        "test_replay.py::test_lagging_reliable_subscriber_blocks_never_drops",  # 12
-        "test_colcon_install.py::test_colcon_build_and_ros2_run_lookup",  # 12 (colcon build)
-        "test_node.py::test_live_parameters_refusals_services",  # 10
-        "test_analyze.py::test_report_stochastic_beside_mean_field",  # 10
-        "test_replay.py::test_replay_delivers_everything_byte_identical_on_schedule[1]",  # 10
-        # measured alone (pytest --durations test/test_sweep.py): Dask clusters
-        "test_sweep.py::test_local_cluster_equals_in_process",  # 31
-        "test_sweep.py::test_external_scheduler_and_workers_on_loopback_one_killed",  # 25
-        "test_sweep.py::test_resume_after_kill_computes_only_the_missing_runs",  # 19
-        # test_pip_install.py marks itself slow (pytestmark)
-    }
-)
+    ros = {name for name, f in funcs.items() if _names_ros(f)}
+    grown = True
+    while grown:
+        more = {name for name, called in calls.items() if called & ros} - ros
+        ros |= more
+        grown = bool(more)
+    return top, frozenset(ros)
 
 
-def _is_slow(item):
-    key = f"{item.path.name}::{item.name}"
-    return key in SLOW_TESTS or key.split("[")[0] in SLOW_TESTS
+def ros_reason(item):
+    """Why ``item`` starts rclpy nodes or ROS processes (so needs the ``ros`` marker), or None.
+
+    Cheap and static: the fixtures it uses (:data:`ROS_FIXTURES`, or a fixture of its module
+    that is ROS), and what its module and its function import or run (:func:`_names_ros`,
+    followed through the module's own functions it calls)."""
+    used = set(getattr(item, "fixturenames", ()))
+    if used & ROS_FIXTURES:
+        return f"uses the fixture {sorted(used & ROS_FIXTURES)[0]}"
+    if not str(item.path).endswith(".py"):
+        return None
+    top, ros_funcs = _ros_names_of_module(str(item.path))
+    if top:
+        return f"{item.path.name} imports or runs ROS at module level"
+    func = getattr(item, "originalname", None) or item.name.split("[")[0]
+    if func in ros_funcs:
+        return f"{func} imports or runs ROS (itself or through a function it calls)"
+    if used & ros_funcs:
+        return f"uses the fixture {sorted(used & ros_funcs)[0]}, which imports or runs ROS"
+    return None
 
 
+@pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
-    """Mark ``ros`` and ``slow`` tests by module and by id (see the module docstring)."""
+    """Fail the collection if a test that starts ROS lacks the ``ros`` marker (before ``-m``
+    deselects anything, so ``make test-fast`` cannot run it by mistake)."""
+    missing = []
     for item in items:
-        if item.path.name in ROS_MODULES or "ros_procs" in getattr(item, "fixturenames", ()):
-            item.add_marker(pytest.mark.ros)
-        if _is_slow(item):
-            item.add_marker(pytest.mark.slow)
+        if item.get_closest_marker("ros") is None:
+            reason = ros_reason(item)
+            if reason:
+                missing.append(f"  {item.nodeid}: {reason}")
+    if missing:
+        raise pytest.UsageError(
+            "tests that start ROS without the `ros` marker (add `pytestmark = pytest.mark.ros`"
+            " to the file or `@pytest.mark.ros` to the test):\n" + "\n".join(missing)
+        )
 
 
 def pytest_report_header(config):

@@ -236,6 +236,7 @@ def test_limit_cycle_in_stochastic_noise(bags):
     assert seg.stats["x_c"].amplitude == pytest.approx(lc["amplitude_x_c"], rel=0.25)
 
 
+@pytest.mark.slow
 def test_report_stochastic_beside_mean_field(tmp_path):
     bag = record_session(
         tmp_path / "st",
@@ -272,6 +273,7 @@ def test_report_stochastic_beside_mean_field(tmp_path):
     assert "report:" in out and "stochastic" in out
 
 
+@pytest.mark.slow
 def test_sim_node_recording_table_and_report(tmp_path, capsys):
     """The committed sim_node recording (test/data/sim_node_session, one v_u change): two
     segments cut at the recorded event, the table and the report."""

@@ -17,6 +17,8 @@ import pytest
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 from conftest import REPO_ROOT
 
+pytestmark = pytest.mark.ros
+
 CONSOLE_SCRIPTS = (
     "sim_node",
     "mc_stability",
@@ -91,6 +93,7 @@ def _run_env(ros_env, prefix):
     return run_env
 
 
+@pytest.mark.slow
 def test_colcon_build_and_ros2_run_lookup(colcon_install, tmp_path, ros_env, monkeypatch):
     install = colcon_install
     prefix = install / "mc_ros"
@@ -134,6 +137,7 @@ def test_colcon_build_and_ros2_run_lookup(colcon_install, tmp_path, ros_env, mon
     assert "usage" in result.stdout.lower(), result.stdout
 
 
+@pytest.mark.slow
 def test_colcon_sim_node_runs_and_publishes(colcon_install, tmp_path, ros_env, monkeypatch):
     """`ros2 run mc_ros sim_node`: found through the ament index, it runs and publishes."""
     from sim_node_harness import NodeProcess, Probe

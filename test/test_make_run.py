@@ -13,6 +13,8 @@ from geometry_msgs.msg import WrenchStamped
 from sim_node_harness import Probe
 from std_msgs.msg import Float64
 
+pytestmark = pytest.mark.ros
+
 VENV_NODE = REPO_ROOT / ".venv" / "bin" / "sim_node"
 
 

@@ -149,6 +149,7 @@ def test_hopf_frequency_formula_matches_integrated_cycle_near_the_line():
     assert tc.frequency_hz == pytest.approx(f_hopf, rel=0.01)
 
 
+@pytest.mark.slow
 def test_solvers_agree_on_the_limit_cycle():
     p = P.replace(N_c=10.0, v_u=0.6e-6)
     with warnings.catch_warnings():

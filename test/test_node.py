@@ -23,6 +23,8 @@ from std_msgs.msg import Float64  # noqa: E402
 
 from mc_ros.bag import read_bag  # noqa: E402
 
+pytestmark = pytest.mark.ros
+
 FLOAT_TOPICS = ("n_m", "n_c", "x_c", "y", "substrate_displacement")
 PERIOD_NS = 5_000_000  # publish_rate 200 Hz
 
@@ -193,6 +195,7 @@ def test_streams_rate_stamps_and_recording(probe, start_node, tmp_path):
         np.testing.assert_array_equal(independent[name], bag[name].values)
 
 
+@pytest.mark.slow
 def test_live_parameters_refusals_services(probe, start_node, tmp_path):
     node = start_node("-p", "record:=true", "-p", f"record_dir:={tmp_path}")
     subscribe_all(probe)
@@ -484,7 +487,8 @@ def test_bad_startup_parameters_exit_2(start_node, args, needle):
 @pytest.mark.parametrize(
     "model, extreme",
     [
-        ("meanfield", {"Gamma": 1e-30}),  # the ODE crawls: minutes per sample
+        # the ODE crawls: minutes per sample
+        pytest.param("meanfield", {"Gamma": 1e-30}, marks=pytest.mark.slow),
         ("stochastic", {"k_on": 1e10, "k_off": 1e10}),  # ~1e11 events per simulated second
     ],
 )

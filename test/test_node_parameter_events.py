@@ -1,8 +1,11 @@
 """sim_node's recorded /parameter_events decode with an independent, strict CDR reader."""
 
+import pytest
 from rosbags.highlevel import AnyReader
 from sim_node_harness import NodeProcess
 from std_msgs.msg import Float64
+
+pytestmark = pytest.mark.ros
 
 
 def test_recorded_parameter_events_decode_with_rosbags(ros_env, probe, tmp_path):

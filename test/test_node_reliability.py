@@ -34,6 +34,8 @@ from std_srvs.srv import SetBool, Trigger  # noqa: E402
 from mc_ros.core.params import PARAM_SPECS, Params  # noqa: E402
 from mc_ros.ros.parameters import model_entries  # noqa: E402
 
+pytestmark = pytest.mark.ros
+
 FLOAT_MAX = sys.float_info.max
 WARN, ERROR = DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 

@@ -139,6 +139,8 @@ from mc_ros.ros.replay import (  # noqa: E402
     resolve_qos,
 )
 
+pytestmark = pytest.mark.ros
+
 
 @pytest.fixture(scope="module")
 def fixture_bag():
@@ -566,7 +568,7 @@ def check_delivery(
     return p99
 
 
-@pytest.mark.parametrize("rate", [1, 5])
+@pytest.mark.parametrize("rate", [pytest.param(1, marks=pytest.mark.slow), 5])
 def test_replay_delivers_everything_byte_identical_on_schedule(rate, fixture_bag, procs, tmp_path):
     b = fixture_bag
     topics = list(b.topics)
@@ -742,6 +744,7 @@ def test_bag_written_by_rosbags_replays_the_same_way(procs, tmp_path):
     check_delivery(b, got, ["/a", "/s"], start_ns(player), 2.0)
 
 
+@pytest.mark.slow
 def test_lagging_reliable_subscriber_blocks_never_drops(procs, tmp_path):
     # 20000 samples (100 s at 200 Hz) at rate 1000: far more than the DDS histories of the
     # writer and of a keep_all reader hold, for a reader that takes ~0.3 ms per message.

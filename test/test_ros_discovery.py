@@ -16,6 +16,8 @@ import xml.etree.ElementTree as ET
 import pytest
 from conftest import FASTDDS_PROFILE, TEST_DIR
 
+pytestmark = pytest.mark.ros
+
 PROBE = str(TEST_DIR / "ros_probe.py")
 
 

@@ -45,6 +45,7 @@ def test_change_across_the_hopf_line_is_recorded_and_analysed(tmp_path):
     assert all(s["agrees"] for s in segs)
 
 
+@pytest.mark.slow
 def test_change_in_npz_output_and_bad_changes(tmp_path):
     out = tmp_path / "run.npz"
     proc = run(

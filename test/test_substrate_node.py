@@ -2,11 +2,14 @@
 switching it and k_s live is applied from the next sample and recorded on /parameter_events
 (as BOOL and DOUBLE), and bad values are refused with a reason."""
 
+import pytest
 from rosbags.highlevel import AnyReader
 from sim_node_harness import NodeProcess
 from std_msgs.msg import Float64
 
 from mc_ros.bag.reader import read_bag
+
+pytestmark = pytest.mark.ros
 
 
 def test_switching_the_substrate_live_is_applied_and_recorded(ros_env, probe, tmp_path):

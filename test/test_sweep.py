@@ -409,6 +409,7 @@ def test_keep_series_and_point_predictions(tmp_path):
 # -- Dask ---------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_local_cluster_equals_in_process(reference, tmp_path):
     out = tmp_path / "local.zarr"
     proc = _cli(*SWEEP, "--workers", "2", "--dashboard-address", "127.0.0.1:0", "--out", str(out))
@@ -422,6 +423,7 @@ def _computed_chunks(store: Path) -> int:
     return sum(len(files) for _, _, files in os.walk(d)) if d.is_dir() else 0
 
 
+@pytest.mark.slow
 def test_resume_after_kill_computes_only_the_missing_runs(reference, tmp_path):
     out = tmp_path / "killed.zarr"
     argv = [
@@ -474,6 +476,7 @@ def _stop(proc):
             proc.wait(timeout=10)
 
 
+@pytest.mark.slow
 def test_external_scheduler_and_workers_on_loopback_one_killed(reference, tmp_path):
     """A real ``dask scheduler`` and two ``dask worker`` processes on 127.0.0.1; one worker is
     killed (SIGKILL) once runs arrive: Dask reschedules its runs, the values are the same."""
