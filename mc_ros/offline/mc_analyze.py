@@ -1,4 +1,4 @@
-"""``mc_analyze PATH``: offline stability analysis of a recorded session (issue 5).
+"""``mc_analyze PATH``: offline stability analysis of a recorded session.
 
 Also ``python -m mc_ros.offline.mc_analyze`` and ``ros2 run mc_ros mc_analyze``. PATH is a bag
 directory or a bare ``.mcap`` file (ours, or any ROS 2 MCAP with the same topics and types). The
@@ -18,14 +18,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shlex
 import signal
 import sys
 
-from mc_ros.core.params import ParameterError, load_params, parse_overrides
+from mc_ros.core.params import load_params, parse_overrides
 from mc_ros.offline.formatting import fmt_number as _fmt
-from mc_ros.util.cli_types import add_parameter_options
+from mc_ros.util.cli import console_main
+from mc_ros.util.cli_types import OneLineParser, add_parameter_options
 
 EXIT_INPUT = 2
 
@@ -33,10 +33,12 @@ __all__ = ["main", "build_parser", "format_table"]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = OneLineParser(
         prog="mc_analyze",
         description="Segment a recorded mc_ros session at its parameter changes and compare, "
-        "for each segment, the observed behaviour with the mean-field prediction.",
+        "for each segment, the observed behaviour with the predictions of the theories (the "
+        "paper's mean field and the population model) and of an ensemble of stochastic-kernel "
+        "runs at the segment's parameters.",
         epilog="example: mc_analyze sim_node_2025_01_31-12_00_00 --report out/ "
         "--topic traction=/fa1/traction",
     )
@@ -222,11 +224,11 @@ def _die(msg: str) -> int:
     return EXIT_INPUT
 
 
+@console_main("mc_analyze")
 def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, signal.default_int_handler)
     args = build_parser().parse_args(argv)
-    from mc_ros.bag import BagError
-    from mc_ros.offline.analysis import RecordingInputError, Rule, analyze, load_recording
+    from mc_ros.offline.analysis import Rule, analyze, load_recording
 
     remap = {}
     for item in args.topic:
@@ -234,11 +236,8 @@ def main(argv: list[str] | None = None) -> int:
         if not eq or not role or not name:
             return _die(f"--topic {item!r}: expected ROLE=NAME (e.g. traction=/fa1/traction)")
         remap[role.strip()] = name.strip()
-    try:
-        params = load_params(args.params_file)[0] if args.params_file else None
-        overrides = parse_overrides(args.param) if args.param else None
-    except ParameterError as exc:
-        return _die(str(exc))
+    params = load_params(args.params_file)[0] if args.params_file else None
+    overrides = parse_overrides(args.param) if args.param else None
     transient: float | str = "auto"
     if args.transient != "auto":
         try:
@@ -258,8 +257,6 @@ def main(argv: list[str] | None = None) -> int:
         rec = load_recording(
             args.path, topics=remap, params=params, overrides=overrides, node=args.node
         )
-    except (BagError, RecordingInputError, ParameterError) as exc:
-        return _die(str(exc))
     except OSError as exc:
         return _die(f"{args.path!r}: {exc.strerror or exc}")
     if rec.truncated:
@@ -290,17 +287,12 @@ def main(argv: list[str] | None = None) -> int:
         doc = result.to_json()
         if not args.json:
             print(f"report: {md}")
-    try:
-        if args.json:
-            print(json.dumps(doc, indent=1, allow_nan=False))
-        else:
-            print(format_table(doc))
-            for w in doc["warnings"]:
-                print(f"warning: {w}")
-        sys.stdout.flush()
-    except BrokenPipeError:  # `mc_analyze ... | head`: no traceback
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 1
+    if args.json:
+        print(json.dumps(doc, indent=1, allow_nan=False))
+    else:
+        print(format_table(doc))
+        for w in doc["warnings"]:
+            print(f"warning: {w}")
     return 0
 
 
