@@ -32,6 +32,7 @@ _EXPORTS: dict[str, str] = {
     "McRosError": "mc_ros.util.errors",
     "Params": "mc_ros.core.params",
     "ParameterError": "mc_ros.core.params",
+    "load_params": "mc_ros.core.params",
     "make_simulator": "mc_ros.sim",
     "read_bag": "mc_ros.bag",
     "analyze": "mc_ros.offline.analysis",
@@ -44,6 +45,7 @@ __all__ = [
     "McRosError",
     "Params",
     "ParameterError",
+    "load_params",
     "make_simulator",
     "read_bag",
     "analyze",
@@ -54,7 +56,7 @@ __all__ = [
 TYPE_CHECKING = False  # typing.TYPE_CHECKING without importing typing (mypy knows the name)
 if TYPE_CHECKING:  # for type checkers only: at run time the names come from __getattr__
     from mc_ros.bag import read_bag
-    from mc_ros.core.params import ParameterError, Params
+    from mc_ros.core.params import ParameterError, Params, load_params
     from mc_ros.offline.analysis import analyze, load_recording, recording_from_arrays
     from mc_ros.sim import make_simulator
     from mc_ros.util.errors import McRosError
