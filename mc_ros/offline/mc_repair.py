@@ -10,15 +10,17 @@ docs/recording.md. Also ``python -m mc_ros.offline.mc_repair``.
 
 Exit status: 0 written (also when something was lost: the report says what), 2 bad input or
 output (missing path, not an MCAP file, nothing recoverable, OUT exists, cannot write) with one
-line on stderr, 1 an unexpected failure (one line; ``MC_REPAIR_DEBUG=1`` shows the traceback).
-No rclpy import.
+line on stderr, 130 after Ctrl-C (nothing written); an unexpected failure is a bug and shows
+its traceback. No rclpy import.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import sys
+
+from mc_ros.util.cli import console_main
+from mc_ros.util.cli_types import OneLineParser
 
 __all__ = ["main", "build_parser"]
 
@@ -27,7 +29,7 @@ EXIT_INPUT = 2
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = OneLineParser(
         prog=PROG,
         description="Rewrite a truncated or damaged bag (directory or .mcap) into a valid bag "
         "directory (summary, footer, metadata.yaml, mc_ros record) that mcap, "
@@ -49,6 +51,7 @@ def _say(text: str, stream=None) -> None:
     print(f"{PROG}: {text}", file=stream or sys.stdout, flush=True)
 
 
+@console_main(PROG, interrupted="interrupted; nothing written")
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from mc_ros.bag.repair import output_directory, repair_bag
@@ -57,24 +60,12 @@ def main(argv: list[str] | None = None) -> int:
     out, note = output_directory(args.output)
     try:
         report = repair_bag(args.input, out, compression=args.compression)
-    except BagError as exc:
-        _say(f"error: {exc}", sys.stderr)
-        return EXIT_INPUT
-    except KeyboardInterrupt:
-        _say("interrupted; nothing written", sys.stderr)
-        return 130
-    except Exception as exc:  # noqa: BLE001 - one line, not a traceback
-        if os.environ.get("MC_REPAIR_DEBUG"):
-            raise
-        _say(f"error: {type(exc).__name__}: {exc}".replace("\n", " "), sys.stderr)
-        return 1
+    except OSError as exc:  # reading IN or writing OUT failed: one line naming the file
+        raise BagError(f"{exc.filename or args.input}: {exc.strerror or exc}") from None
     if note:
         report.notes.insert(0, note)
-    try:
-        for line in report.lines():
-            _say(line)
-    except BrokenPipeError:  # `mc_repair ... | head`: no traceback
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    for line in report.lines():
+        _say(line)
     return 0
 
 
