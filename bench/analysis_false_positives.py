@@ -7,7 +7,7 @@ Not a test (a statistical measurement; the numbers go into docs/analysis.md). Fo
 * a sinusoid (``--freqs``) plus red noise (correlation time 0.02 s) at power SNRs ``--snrs``,
 
 sampled at 200 Hz for each segment length in ``--lengths`` [s], ``--runs`` realisations each,
-it counts the classes of ``mc_ros.analysis.analyze`` (no prediction, default transient) under
+it counts the classes of ``mc_ros.analyze`` (no prediction, default transient) under
 the current rule and, side by side, under the baseline rule without the cycle-dependent
 coherence requirement (``Rule(coherence_cycles=0)``, the rule before it existed).
 

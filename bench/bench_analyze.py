@@ -8,8 +8,8 @@ side on the same file (best of ``--repeat``):
 
 * the mcap library's own ``iter_messages`` over the file (no decoding, file order: its
   fastest mode; the reference);
-* ``mc_ros.analysis.load_recording`` (read_bag + topic mapping + arrays), target <= 1.5 x;
-* ``mc_ros.analysis.analyze`` of the loaded arrays (statistics of five signals per segment,
+* ``mc_ros.load_recording`` (read_bag + topic mapping + arrays), target <= 1.5 x;
+* ``mc_ros.analyze`` of the loaded arrays (statistics of five signals per segment,
   classification, linear prediction and the mean-field limit cycle, i.e. one ODE
   integration per limit-cycle segment, in a background thread beside the statistics),
   target < 5 s, without the stochastic ensemble (``ensemble=False``, ``mc_analyze

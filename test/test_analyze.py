@@ -1,4 +1,4 @@
-"""mc_analyze on real recordings: synthetic sessions (mc_ros.session, the writer mc_simulate
+"""mc_analyze on real recordings: synthetic sessions (offline/session.py, the writer mc_simulate
 uses), an independent writer (rosbags), stochastic recordings, bad input, report.
 
 Paper points: an S point is steady; N_c = 4, v_u = 2 v0 = 1.23475 um/s is a sustained

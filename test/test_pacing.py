@@ -1,4 +1,4 @@
-"""Steady-clock pacing (mc_ros.pacing): due samples, catch-up cap, overruns, resync, pause."""
+"""Steady-clock pacing (mc_ros.sim.pacing): due samples, catch-up cap, overruns, resync, pause."""
 
 import pytest
 

@@ -1,4 +1,4 @@
-"""The reader (mc_ros.recording.read_bag) on the committed sim_node recording
+"""The reader (mc_ros.read_bag) on the committed sim_node recording
 (test/data/sim_node_session), checked against an independent reader (rosbags): every topic,
 every log time, every byte, every decoded value, the parameter event and the mc_ros record."""
 

@@ -13,7 +13,7 @@ Tolerances (documented in docs/kernel.md, "Agreement"):
 * y: the stepping bias. y0 = f_s / kappa_m = 3.006 sigma, so a stalled motor sits at 3 sigma
   and back-steps to 2 sigma whenever the filament pushes it past stall: |y - y0| <= sigma / 2.
 * n_m: 4 SE plus the exact stepping bias of n_m for a static filament (lattice walk from zero
-  extension, :func:`mc_ros.kernel.motor_renewal_clamped`), the large-s limit of that bias.
+  extension, :func:`mc_ros.sim.kernel.motor_renewal_clamped`), the large-s limit of that bias.
 * n_c: 4 SE plus 1 % (clutch loads ~0.7 pN << F_b: exp(|f|/F_b) nearly linear, no Jensen gap).
 * traction: force balance makes traction = -<n_m kappa_m y> (viscous force ~0.1 %), so its
   tolerance is 4 SE plus the measured relative deviations of n_m and y, each bounded above.

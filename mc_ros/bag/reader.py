@@ -204,7 +204,7 @@ class Bag:
         return dict(p) if isinstance(p, dict) else None
 
     def params(self):
-        """The start parameters as :class:`mc_ros.params.Params` (None if not recorded)."""
+        """The start parameters as :class:`mc_ros.core.params.Params` (None if not recorded)."""
         p = self.parameters
         if p is None:
             return None

@@ -10,10 +10,10 @@ written on close, as rosbag2 does. See docs/recording.md.
 Crash safety: the open chunk is closed and the file flushed at least every ``flush_interval``
 seconds of wall time (and on :meth:`BagWriter.flush`), and ``metadata.yaml`` is rewritten
 atomically each time with the counts so far, so a killed process leaves a bag whose content up
-to the last flush is readable (:func:`mc_ros.recording.read_bag` recovers it; the summary and
+to the last flush is readable (:func:`mc_ros.bag.read_bag` recovers it; the summary and
 footer are written only by :meth:`BagWriter.close`).
 
-No rclpy needed: messages are given as CDR bytes (see :mod:`mc_ros.recording.cdr`).
+No rclpy needed: messages are given as CDR bytes (see :mod:`mc_ros.bag.cdr`).
 
 Length: a little over the house limit of ~400 lines since the formatting pass (one class,
 ``BagWriter``, whose methods share the open file and the chunk state; splitting it would
@@ -92,7 +92,7 @@ def mc_ros_metadata(
 ) -> dict[str, str]:
     """Build the ``mc_ros`` metadata record (a str -> str map; structured values as JSON).
 
-    ``params``: a :class:`mc_ros.params.Params` or a mapping of model parameters (SI).
+    ``params``: a :class:`mc_ros.core.params.Params` or a mapping of model parameters (SI).
     ``settings``: the other (node) settings. ``topics``: role -> recorded topic name, e.g.
     ``{"traction": "/fa1/traction"}``. ``extra`` values are stored as JSON unless str.
     """

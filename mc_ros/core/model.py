@@ -1,8 +1,7 @@
 """The mean-field motor-clutch model of Appendix A and its linear stability analysis.
 
-A facade: the model lives in four modules, and this one re-exports their public names so
-that ``mc_ros.model.analyse``, ``mc_ros.model.phase_grid``, ``mc_ros.model.rhs`` and the rest
-keep working.
+A facade: the model lives in four modules, and this one re-exports their public names
+(``mc_ros.core.model.analyse``, ``phase_grid``, ``rhs`` and the rest).
 
 * :mod:`mc_ros.core.equations` -- the right-hand sides (Eqs. 1-5 of Methods in the form of
   Appendix A; Appendix D) and the force-velocity relation (Eq. 2);

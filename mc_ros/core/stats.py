@@ -88,7 +88,7 @@ def acf_time(x, dt: float, max_lag: int | None = None) -> float:
 def red_noise(n: int, tau: float, dt: float, rng: np.random.Generator) -> np.ndarray:
     """``n`` samples, ``dt`` [s] apart, of a stationary unit-variance Ornstein-Uhlenbeck process
     with correlation time ``tau`` [s] (exact AR(1) update): the null model against which the
-    oscillation detectors of mc_ros.analysis are calibrated (docs/analysis.md)."""
+    oscillation detectors of mc_ros.offline.analysis are calibrated (docs/analysis.md)."""
     a = np.exp(-dt / tau)
     e = rng.standard_normal(n) * np.sqrt(1.0 - a * a)
     x = np.empty(n)

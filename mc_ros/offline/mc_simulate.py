@@ -8,7 +8,7 @@ Examples::
     mc_simulate --params-file stochastic_cycles --duration 120 --out cycles.npz
     mc_simulate --model meanfield N_c=4 --duration 5 --out lc.npz
     mc_simulate --model meanfield N_c=10 v_u=6e-7 --duration 20 --change 10:v_u=1.2e-6 --out s.mcap
-    python -m mc_ros.simulate --help
+    python -m mc_ros.offline.mc_simulate --help
 
 Outputs, chosen by the extension of ``--out``:
 
@@ -17,7 +17,7 @@ Outputs, chosen by the extension of ``--out``:
   (SI) and ``params_json``; ``model``, ``seed``, ``sample_period``, ``events``.
 * ``.csv``: one header line with units, then one row per sample.
 * ``.mcap``: a rosbag2-style bag directory (the path without ``.mcap``) written with
-  :mod:`mc_ros.recording` exactly as sim_node records it (a clear error if that module cannot
+  :mod:`mc_ros.bag` exactly as sim_node records it (a clear error if that module cannot
   be imported).
 
 Writers are looked up in :data:`WRITERS` (extension -> factory(path, run_info) returning an

@@ -1,9 +1,9 @@
 """Run a simulator through a schedule of parameter changes and record it as sim_node would.
 
-:func:`record_session` drives a :class:`~mc_ros.simulator.MeanFieldSimulator` or
-:class:`~mc_ros.simulator.StochasticSimulator` for ``duration`` seconds of simulated time,
+:func:`record_session` drives a :class:`~mc_ros.sim.MeanFieldSimulator` or
+:class:`~mc_ros.sim.StochasticSimulator` for ``duration`` seconds of simulated time,
 applying ``schedule = [(t_s, {name: value}), ...]`` on the way, and writes a rosbag2/MCAP bag
-with the recording writer (:mod:`mc_ros.recording`) laid out exactly as ``sim_node`` records a
+with the recording writer (:mod:`mc_ros.bag`) laid out exactly as ``sim_node`` records a
 session:
 
 * the six sample streams (``n_m``, ``n_c``, ``x_c``, ``y``, ``substrate_displacement`` as

@@ -142,7 +142,7 @@ _Q_LIMIT = 600.0  # |c b| above which anchor factors would overflow: use exp dir
 
 
 def pack_params(p, max_step: float, clamped: bool = False) -> np.ndarray:
-    """The kernel's parameter vector from a :class:`mc_ros.params.Params` (SI)."""
+    """The kernel's parameter vector from a :class:`mc_ros.core.params.Params` (SI)."""
     _refresh_stale_cache()
     par = np.zeros(len(PAR))
     for name, i in PAR.items():

@@ -49,7 +49,7 @@ def _meanfield_rhs(d, law: str):
 
 
 def _lsoda_odeint(fun, s0, t_eval, rtol, atol):
-    """:func:`mc_ros.dynamics.lsoda` from t = 0 to each ``t_eval`` (> 0, ascending): the states
+    """:func:`mc_ros.core.dynamics.lsoda` from t = 0 to each ``t_eval`` (> 0, ascending): the states
     there, or None if LSODA fails or returns a non-finite value (the caller falls back to Radau).
     """
     Y = lsoda(fun, s0, np.concatenate(([0.0], t_eval)), rtol, atol)

@@ -115,7 +115,7 @@ def _decay_frequency(t, x):
 
 
 def _classify(p: Params, tr: Trajectory):
-    """steady / decaying_oscillation / limit_cycle / runaway, as mc_ros.dynamics names them."""
+    """steady / decaying_oscillation / limit_cycle / runaway, as mc_ros.core.dynamics names them."""
     t, x, T = tr.t, tr.x_c, tr.traction
     n = len(t)
     q3, q4 = slice(n // 2, 3 * n // 4), slice(3 * n // 4, n)

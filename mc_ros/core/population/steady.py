@@ -74,7 +74,7 @@ class SteadyState:
 
 def check_params(p: Params):
     if not isinstance(p, Params):
-        raise PopulationError(f"expected mc_ros.params.Params, got {type(p).__name__}")
+        raise PopulationError(f"expected mc_ros.Params, got {type(p).__name__}")
 
 
 def motor_unit(ops: Operators, V: float):

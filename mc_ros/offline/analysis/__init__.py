@@ -12,10 +12,10 @@
 See docs/analysis.md for the rules and the JSON schema. Modules: ``inputs`` (the recording as
 arrays), ``signals`` (per-signal statistics), ``slips`` (the load-and-fail slips of the
 traction), ``classify`` (the classification rule), ``prediction`` (the mean-field
-prediction), ``population`` (the population theory's prediction, when
-``mc_ros.core.population`` is installed), ``ensemble`` (the stochastic kernel's ensemble),
-``segments`` (segmentation and :func:`analyze`), ``report`` and ``report_markdown`` (figures
-and Markdown, matplotlib). ``mc_ros.analysis``, the 0.1 path, is an alias of this package.
+prediction), ``population`` (the population model's prediction), ``ensemble`` (the
+stochastic kernel's ensemble), ``segments`` (segmentation and :func:`analyze`), ``report``
+and ``report_markdown`` (figures and Markdown, matplotlib). ``analyze``, ``load_recording`` and ``recording_from_arrays`` are
+also at the front door (``import mc_ros``).
 """
 
 from mc_ros.offline.analysis.classify import CLASSES, Rule, classify_signals, expected_classes

@@ -1,8 +1,7 @@
 """The analysis input: a recorded session (bag directory or bare ``.mcap``) as numpy arrays.
 
 rclpy-free. (Named ``inputs`` rather than ``recording`` so as not to be confused with the bag
-layer, :mod:`mc_ros.bag`, which reads and writes the files; the 0.1 path
-``mc_ros.analysis.recording`` is an alias of this module.)
+layer, :mod:`mc_ros.bag`, which reads and writes the files.)
 
 :func:`load_recording` reads with :func:`mc_ros.bag.read_bag` (ours or any ROS 2 MCAP
 with the same topics and types: rosbag2, rosbags, ...), maps topics to the signal roles

@@ -39,7 +39,7 @@ __all__ = [
     "Player",
 ]
 
-if __name__ == "__main__":  # ``python -m mc_ros.replay``: the 0.1 alias runs this file's code
+if __name__ == "__main__":  # ``python -m mc_ros.ros.replay``
     import sys
 
     sys.exit(main())

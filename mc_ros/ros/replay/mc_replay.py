@@ -5,7 +5,7 @@
               [--wait-for-subscribers N] [--clock [HZ]] [--progress-period S] [--quiet]
               [--ros-args ...]
 
-Also ``python -m mc_ros.ros.replay`` (or the 0.1 path ``mc_ros.replay``) and ``ros2 run mc_ros
+Also ``python -m mc_ros.ros.replay`` and ``ros2 run mc_ros
 mc_replay``. PATH is a bag directory or a bare ``.mcap`` (ours, or any ROS 2 MCAP whose message
 types are installed). Every recorded topic
 is published with its recorded type and its original CDR bytes (never decoded), message i at
