@@ -14,8 +14,8 @@ arrays), ``signals`` (per-signal statistics), ``slips`` (the load-and-fail slips
 traction), ``classify`` (the classification rule), ``prediction`` (the mean-field
 prediction), ``population`` (the population model's prediction), ``ensemble`` (the
 stochastic kernel's ensemble), ``segments`` (segmentation and :func:`analyze`), ``report``
-and ``report_markdown`` (figures and Markdown, matplotlib). ``analyze``, ``load_recording`` and ``recording_from_arrays`` are
-also at the front door (``import mc_ros``).
+and ``report_markdown`` (figures and Markdown, matplotlib). ``analyze``, ``load_recording``
+and ``recording_from_arrays`` are also at the front door (``import mc_ros``).
 """
 
 from mc_ros.offline.analysis.classify import CLASSES, Rule, classify_signals, expected_classes
