@@ -29,20 +29,20 @@ import time
 import numpy as np
 
 import mc_ros
-from mc_ros.core.params import ParameterError, Params, load_params
+from mc_ros.core.params import Params, load_params
 from mc_ros.offline.run_settings import add_run_options, run_settings
 from mc_ros.offline.sweep.execute import (
     DEFAULT_DASHBOARD,
     Outcome,
-    SchedulerError,
     dask_client,
     run_in_process,
     run_on_dask,
 )
 from mc_ros.offline.sweep.grid import Grid, derive_seed
 from mc_ros.offline.sweep.run import PointSpec, RunSpec, population_module
-from mc_ros.offline.sweep.store import STORE_FORMAT, SweepStore, SweepStoreError
-from mc_ros.util.cli_types import OneLineParser, add_parameter_options, count, parse_args, positive
+from mc_ros.offline.sweep.store import STORE_FORMAT, SweepStore
+from mc_ros.util.cli import console_main
+from mc_ros.util.cli_types import OneLineParser, add_parameter_options, count, positive
 from mc_ros.util.errors import McRosError
 from mc_ros.util.progress import Progress
 
@@ -95,8 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--model",
         choices=MODELS,
         default=None,
-        help="stochastic per-molecule kernel (default), mean-field ODE, or the "
-        "population model (issue 14, when available)",
+        help="stochastic per-molecule kernel (default), mean-field ODE, or the population model",
     )
     add_parameter_options(ap, "base parameters")
     add_run_options(ap)
@@ -158,9 +157,12 @@ def build_parser() -> argparse.ArgumentParser:
         "instead of sweeping",
     )
     ap.add_argument(
+        "--plot-out",
         "--figure",
+        dest="plot_out",
         metavar="PNG",
-        help="with --plot: the figure's path (default: the store's with .png)",
+        help="with --plot: the figure's path (default: the store's with .png); "
+        "--figure is the older, deprecated spelling",
     )
     return ap
 
@@ -426,34 +428,20 @@ def _report(summary: dict) -> int:
     return 0
 
 
-def main(argv=None) -> int:
+@console_main(
+    "mc_sweep",
+    interrupted="interrupted; the finished runs are in the store: rerun the same command "
+    "to compute the rest",
+)
+def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    args, status = parse_args(build_parser(), argv)
-    if args is None:
-        return status
-    try:
-        if args.plot:
-            from mc_ros.offline.sweep.plot import PlotError, plot_store
+    args = build_parser().parse_args(argv)
+    if args.plot:
+        from mc_ros.offline.sweep.plot import plot_store
 
-            try:
-                path = plot_store(args.plot, args.figure)
-            except PlotError as exc:
-                raise SweepError(str(exc)) from None
-            print(f"mc_sweep: map -> {path}")
-            return 0
-        sweep = plan(args)
-        summary = execute(sweep, argv)
-    except (ParameterError, SweepError, SweepStoreError, SchedulerError) as exc:
-        print(f"mc_sweep: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(
-            "mc_sweep: interrupted; the finished runs are in the store: rerun the same "
-            "command to compute the rest",
-            file=sys.stderr,
-        )
-        return 130
-    return _report(summary)
+        print(f"mc_sweep: map -> {plot_store(args.plot, args.plot_out)}")
+        return 0
+    return _report(execute(plan(args), argv))
 
 
 if __name__ == "__main__":
