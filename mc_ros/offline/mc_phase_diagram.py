@@ -37,19 +37,19 @@ import numpy as np
 from mc_ros.core import model
 from mc_ros.core.labels import TrajectoryKind
 from mc_ros.core.params import PARAM_SPECS, ParameterError, Params, load_params, parse_overrides
+from mc_ros.core.theory import Theory, get_theory, theory_names
 from mc_ros.offline import plots
 from mc_ros.util.cli import console_main
 from mc_ros.util.cli_types import OneLineParser, add_parameter_options, parameter_overrides
 from mc_ros.util.progress import Progress
 
 EXIT_USAGE = 2
-#: ``--theory`` choices: the paper's mean-field ODE (default) and the population model
-THEORIES = ("meanfield", "population")
-#: grid points per axis: the paper's theory (cheap) and the population model (~0.2 s a point)
-DEFAULT_POINTS = {"meanfield": 400, "population": 12}
+#: ``--theory`` choices: the registered theories (:data:`mc_ros.core.theory.THEORIES`); the
+#: grid points per axis default to each theory's ``default_grid_points``
+THEORIES = theory_names()
 #: the paper's lines under a population diagram: points per axis
 PAPER_OVERLAY_POINTS = 200
-#: phase codes of the population grid (NFP: not drawn)
+#: phase codes of a theory's N_c-v_u grid (NFP: not drawn)
 POPULATION_CODES = {"S": 0, "SS": 1, "US": 2, "U": 3, "NFP": 4}
 PSEUDO = ("Omega",)
 UNITS = {
@@ -259,10 +259,11 @@ def build_parser() -> argparse.ArgumentParser:
 @console_main("mc_phase_diagram")
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    theory = get_theory(args.theory)
     if args.points is None:
-        args.points = DEFAULT_POINTS[args.theory]
-    if args.theory == "population":
-        return population_main(args)
+        args.points = theory.default_grid_points
+    if theory.grid_parameters is not None:  # a theory of the N_c-v_u plane only
+        return population_main(args, theory)
     if args.points < 2 or args.points > 4000:
         raise ParameterError(f"--points = {args.points} out of range [2, 4000]")
     jobs = _jobs(args)
@@ -279,19 +280,29 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def population_compute(
-    p: Params, N_c: np.ndarray, v_u: np.ndarray, processes: int = 2, progress: bool = True
+    p: Params,
+    N_c: np.ndarray,
+    v_u: np.ndarray,
+    processes: int = 2,
+    progress: bool = True,
+    theory: Theory | None = None,
 ) -> dict:
-    """The population model's phase codes (0 S, 1 SS, 2 US, 3 U, 4 NFP), frequency [Hz] and
-    rightmost real part [1/s] on the N_c x v_u grid; arrays of shape (len(v_u), len(N_c)),
-    rows along v_u as :func:`compute` has them."""
-    from mc_ros.core import population
-
+    """A theory's (default: the population model's) phase codes (0 S, 1 SS, 2 US, 3 U, 4 NFP),
+    frequency [Hz] and rightmost real part [1/s] on the N_c x v_u grid
+    (:meth:`~mc_ros.core.theory.Theory.phase_grid`); arrays of shape (len(v_u), len(N_c)),
+    rows along v_u as :func:`compute` has them (``leading_real`` NaN where the theory has
+    none)."""
+    theory = theory if theory is not None else get_theory("population")
     bar = Progress(len(N_c) * len(v_u), "auto" if progress else "never", unit="points", digits=0)
     try:
-        d = population.phase_diagram(p, N_c, v_u, processes=processes, progress=bar.update)
+        grid = theory.phase_grid(
+            p, {"N_c": N_c, "v_u": v_u}, processes=processes, progress=bar.update
+        )
     finally:
         bar.close()
-    codes = np.vectorize(lambda s: POPULATION_CODES.get(str(s), 4))(d["phase"]).astype(float)
+    codes = grid.codes(tuple(POPULATION_CODES)).astype(float)
+    lead = grid.leading_real if grid.leading_real is not None else np.full(codes.shape, np.nan)
+    d = {"frequency_hz": grid.frequency_hz, "leading_real": lead}
     return {
         "x_name": "N_c",
         "y_name": "v_u",
@@ -370,13 +381,15 @@ def _population_plane(args) -> tuple[Params, np.ndarray, np.ndarray, str]:
     return p, np.linspace(lo_x, hi_x, n), np.linspace(lo_y, hi_y, n), "N_c_v_u"
 
 
-def population_main(args) -> int:
-    """``mc_phase_diagram --theory population``."""
+def population_main(args: argparse.Namespace, theory: Theory | None = None) -> int:
+    """``mc_phase_diagram --theory NAME`` for a theory of the N_c-v_u plane (default: the
+    population model): its diagram with the paper's lines overlaid."""
+    theory = theory if theory is not None else get_theory("population")
     p, N_c, v_u, plane = _population_plane(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    data = population_compute(p, N_c, v_u, args.processes)
-    name = f"population_{plane}"
+    data = population_compute(p, N_c, v_u, args.processes, theory=theory)
+    name = f"{theory.name}_{plane}"
     np.savez_compressed(out / f"{name}.npz", **data)
     if not args.no_plot:
         m = PAPER_OVERLAY_POINTS
