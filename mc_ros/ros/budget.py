@@ -4,7 +4,7 @@ The simulator's compute budget (``TICK_BUDGET_FRACTION`` of the tick period) bou
 tick computes, not how many samples it returns: with few events per sample (small N_m and
 N_c, slow rates, ``publish_rate`` 10000) and ``real_time_factor`` 1000, the kernel returns tens
 of thousands of samples in a few milliseconds, and putting them out -- six DDS writes per
-sample and the bag -- took seconds, during which no service was answered (issue 13).
+sample and the bag -- would take seconds, during which no service would be answered.
 
 :class:`PublishBudget` measures what putting out one sample costs (encode, publish, record:
 the median over the last batches, robust to a GC pause) and caps each batch so that its output

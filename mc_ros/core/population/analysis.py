@@ -31,7 +31,7 @@ NONSMOOTH_NOTE = (
     "Eigenvalues are those of the centred-transport grid Jacobian: their sign is "
     "robust, their size is not converged; decide stability with integrate()"
 )
-#: what ``analyse`` says for ``compliant_substrate = true`` (issue 11)
+#: what ``analyse`` says for ``compliant_substrate = true``
 RIGID_NOTE = (
     "compliant_substrate = true: the population model is for a rigid substrate (the "
     "clutches load against a fixed anchor); k_s is ignored here"

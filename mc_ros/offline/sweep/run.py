@@ -5,8 +5,8 @@ model options, ~1 s chunks through :func:`mc_ros.offline.schedule.run_schedule`)
 samples are those of ``mc_simulate --seed S`` with the same parameters. Its result comes from
 the analysis of ``mc_analyze`` (:func:`mc_ros.offline.analysis.analyze`, one segment, no
 prediction; the transient is the one mc_analyze would take): the means and CVs of n_m, n_c and
-traction, the class, the spectral peak of x_c and, when the analysis measures slips
-(issue 10), the slip frequency. The theory predictions are computed once per grid point
+traction, the class, the spectral peak of x_c and, when the analysis measures slips, the
+slip frequency. The theory predictions are computed once per grid point
 (:class:`PointSpec`), not per run.
 
 Tasks return small :class:`Result` summaries; the time series is dropped in the worker unless
@@ -179,7 +179,7 @@ def analysis_rule(p: Params, duration_s: float, transient: float | str) -> Rule:
 
 
 def _slip_frequency(seg) -> float:
-    """The analysis's slip frequency [Hz] when it measures slips (issue 10), else NaN."""
+    """The analysis's slip frequency [Hz] when it measures slips, else NaN."""
     slips = getattr(seg, "slips", None)
     if slips is None:
         slips = seg.to_json().get("observed", {}).get("slips")

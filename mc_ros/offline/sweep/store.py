@@ -115,9 +115,7 @@ POINT_VARIABLES: dict[str, Variable] = {
     "paper_mean_field_class": Variable(
         "int8", -1, "1", "fate of the mean-field ODE", TRAJECTORY_CODES
     ),
-    "population_phase": Variable(
-        "int8", -1, "1", "phase of the population model (issue 14)", PHASE_CODES
-    ),
+    "population_phase": Variable("int8", -1, "1", "phase of the population model", PHASE_CODES),
     "population_frequency_hz": _f("Hz", "oscillation frequency of the population model"),
 }
 _SEED = Variable(
