@@ -43,7 +43,7 @@ from mc_ros.core.population.background import BackgroundAnalysis
 from mc_ros.ros import diagnostics, parameters
 from mc_ros.ros.budget import PublishBudget
 from mc_ros.ros.diagnostics import DiagnosticsMixin
-from mc_ros.ros.lifecycle import RosInitError, ros_process
+from mc_ros.ros.lifecycle import ros_process
 from mc_ros.ros.parameters import (  # noqa: F401 - DEFAULT_STOCHASTIC_PRESET, MODELS: 0.2 names
     DEFAULT_STOCHASTIC_PRESET,
     DEFAULT_TICK_RATE,
@@ -54,6 +54,7 @@ from mc_ros.ros.parameters import (  # noqa: F401 - DEFAULT_STOCHASTIC_PRESET, M
 from mc_ros.ros.recording import RecordingMixin
 from mc_ros.sim import make_simulator
 from mc_ros.sim.pacing import Pacer
+from mc_ros.util.cli import console_main
 
 #: Share of the tick period the simulator may compute in one tick; the rest is left for
 #: publishing, recording and the parameter/service callbacks, so that extreme but valid
@@ -360,6 +361,7 @@ record, record_dir and the model parameters {names}. See docs/node.md.
 """
 
 
+@console_main("sim_node")
 def main(args: list[str] | None = None) -> int:
     argv = sys.argv if args is None else list(args)
     user = argv[1 : argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
@@ -379,9 +381,6 @@ def main(args: list[str] | None = None) -> int:
                 executor.spin_once(timeout_sec=0.1)
             if proc.stop:
                 node.get_logger().info(f"{proc.stop.signal_name}: shutting down")
-    except (ParameterError, RosInitError) as exc:
-        print(f"sim_node: {exc}", file=sys.stderr)
-        return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     return 0
