@@ -29,15 +29,10 @@ import argparse
 import os
 import sys
 
-from mc_ros.ros.replay.plan import (
-    CLOCK_TOPIC,
-    ReplayError,
-    build_plan,
-    load_qos_overrides,
-    parse_remaps,
-)
+from mc_ros.ros.replay.plan import CLOCK_TOPIC, build_plan, load_qos_overrides, parse_remaps
 from mc_ros.ros.replay.player import PROG, Player, say
-from mc_ros.util.cli_types import count, non_negative, positive
+from mc_ros.util.cli import console_main
+from mc_ros.util.cli_types import OneLineParser, count, non_negative, positive
 
 __all__ = ["main", "make_parser", "DEFAULT_CLOCK_HZ"]
 
@@ -45,7 +40,7 @@ DEFAULT_CLOCK_HZ = 40.0
 
 
 def make_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = OneLineParser(
         prog=PROG,
         description="Play a recorded session (rosbag2 MCAP bag directory or .mcap file) back "
         "onto ROS 2 topics: recorded types, original bytes, recorded timing and "
@@ -160,29 +155,24 @@ def _find_path(ns: argparse.Namespace, ap: argparse.ArgumentParser) -> None:
     ap.error("the following arguments are required: PATH")
 
 
+@console_main(PROG)
 def main(args: list[str] | None = None) -> int:
     argv = sys.argv if args is None else [PROG] + list(args)
     ours, ros_argv = _split_argv(list(argv))
     ap = make_parser()
     ns = ap.parse_args(ours)
     _find_path(ns, ap)
-    from mc_ros.bag import BagError
-
-    try:
-        remaps = parse_remaps(ns.remap)
-        overrides = load_qos_overrides(ns.qos_profile_overrides_path)
-        exclude = [CLOCK_TOPIC] if ns.clock and CLOCK_TOPIC not in remaps else []
-        plan = build_plan(
-            ns.path,
-            topics=ns.topics,
-            remaps=remaps,
-            start_offset=ns.start_offset,
-            qos_overrides=overrides,
-            exclude=exclude,
-        )
-    except (ReplayError, BagError) as exc:
-        say(f"error: {exc}")
-        return 2
+    remaps = parse_remaps(ns.remap)
+    overrides = load_qos_overrides(ns.qos_profile_overrides_path)
+    exclude = [CLOCK_TOPIC] if ns.clock and CLOCK_TOPIC not in remaps else []
+    plan = build_plan(
+        ns.path,
+        topics=ns.topics,
+        remaps=remaps,
+        start_offset=ns.start_offset,
+        qos_overrides=overrides,
+        exclude=exclude,
+    )
     for w in plan.warnings:
         say(f"warning: {w}")
     rec = plan.recovery
