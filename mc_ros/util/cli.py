@@ -11,7 +11,8 @@
   shell reports a process ended by SIGPIPE);
 * anything else is a bug and keeps its traceback.
 
-The wrapped ``main`` still takes ``argv`` and returns the status, so tests call it in-process.
+The wrapped ``main`` still takes ``argv`` and returns the status (a usage error's too), so tests
+call it in-process; ``--help`` ends with ``SystemExit(0)`` as argparse does.
 """
 
 from __future__ import annotations
@@ -74,9 +75,11 @@ def run_console(
     except BrokenPipeError:
         _quiet_stdout()
         return EXIT_BROKEN_PIPE
-    except SystemExit as exc:  # argparse: --help (0) or a usage error (2, its line printed)
-        if exc.code is None or isinstance(exc.code, int):
-            return int(exc.code or 0)
+    except SystemExit as exc:  # argparse's usage error (2, its one line printed) as a status;
+        if not exc.code:  # --help ends the process as argparse does
+            raise
+        if isinstance(exc.code, int):
+            return exc.code
         print(f"{prog}: {exc.code}", file=sys.stderr)
         return 1
     return int(status or 0)
