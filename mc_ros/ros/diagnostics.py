@@ -1,8 +1,10 @@
 """sim_node's /diagnostics: the key-value table and the level with its message.
 
-:class:`DiagnosticsMixin` holds the /diagnostics half of :class:`mc_ros.ros.node.SimNode`
-(the table of docs/node.md, published once per :data:`DIAGNOSTICS_PERIOD`), and watches the
-graph for another node with the same fully qualified name.
+:class:`NodeDiagnostics` is the /diagnostics part of :class:`mc_ros.ros.node.SimNode` (the
+table of docs/node.md, published once per :data:`DIAGNOSTICS_PERIOD`); it also watches the
+graph for another node with the same fully qualified name. :class:`Predictions` holds what the
+theories predict for the current parameters (the paper's linear analysis and the population
+model, the latter computed off the tick).
 
 :func:`status` judges one diagnostics period from plain values (no rclpy), so the rules are
 readable in one place: WARN when the node cannot keep up (overruns, an achieved real-time
@@ -18,12 +20,22 @@ import dataclasses
 import math
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.impl.rcutils_logger import RcutilsLogger
+from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.serialization import serialize_message
 
+from mc_ros.bag import StreamEncoder
 from mc_ros.core.params import PARAM_SPECS, Params
+from mc_ros.core.population.background import BackgroundAnalysis
+from mc_ros.ros.budget import PublishBudget
+from mc_ros.ros.recording import NodeRecorder
+from mc_ros.sim import Simulator
+from mc_ros.sim.pacing import Pacer
 
 __all__ = [
     "DIAGNOSTICS_PERIOD",
@@ -31,7 +43,9 @@ __all__ = [
     "jitter_percentiles",
     "degenerate",
     "status",
-    "DiagnosticsMixin",
+    "Predictions",
+    "RunState",
+    "NodeDiagnostics",
 ]
 
 DIAGNOSTICS_PERIOD = 1.0  # [s]
@@ -171,32 +185,149 @@ _DIAG_LEVEL = {
 }
 
 
-class DiagnosticsMixin:
-    """The diagnostics methods of SimNode (which provides the state they use)."""
+class Predictions:
+    """What the theories predict for the current parameters: the paper's linear analysis
+    (:func:`mc_ros.core.model.analyse`, at once) and the population model
+    (:class:`~mc_ros.core.population.background.BackgroundAnalysis`, off the caller's thread).
 
-    def diagnostics_values(self) -> dict[str, str]:
-        now = time.monotonic()
-        achieved = None if self._paused else self._pacer.achieved_factor(now)
-        phase, freq = self._prediction
-        p50, p99 = jitter_percentiles(self._tick_jitter)
+    ``logger``: where a failed analysis is said."""
+
+    def __init__(self, logger: RcutilsLogger):
+        self._log = logger
+        self.phase = "unknown"  #: the paper's phase (S/SS/US/U), ``unknown`` when it fails
+        self.frequency_hz: float | None = None  #: its oscillation frequency, None if none
+        self.error = ""  #: why the linear analysis failed ("" = it did not)
+        self.population = BackgroundAnalysis()
+
+    def update(self, p: Params) -> None:
+        """Predict for ``p``: the linear analysis now, the population model in the background."""
+        try:
+            from mc_ros.core.model import analyse
+
+            # extreme but valid parameters overflow inside the analysis; /diagnostics flags
+            # them (degenerate_parameters), so numpy's warnings would only be noise
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                r = analyse(p)
+            self.error = ""
+            self.phase, self.frequency_hz = r.phase, r.oscillation_frequency_hz
+        except Exception as exc:  # noqa: BLE001
+            self.error = f"the linear analysis fails ({type(exc).__name__})"
+            self._log.warning(f"linear analysis failed: {type(exc).__name__}: {exc}")
+            self.phase, self.frequency_hz = "unknown", None
+        self.population.submit(p)
+
+    def paper_text(self) -> str:
+        """``predicted phase U`` (with `` (7.1 Hz)`` when oscillatory), for the log."""
+        f = self.frequency_hz
+        return f"predicted phase {self.phase}" + (f" ({f:.3g} Hz)" if f else "")
+
+    def population_text(self) -> str | None:
+        """``population theory: phase S, traction -2.1e-11 N`` once the population analysis of
+        the current parameters is done (None while it runs)."""
+        res = self.population.result()
+        if res is None:
+            return None
+        values = self.population.values()
+        traction = values["predicted_traction_population"]
+        text = f"population theory: phase {values['predicted_phase_population']}"
+        return text + (f", traction {traction} N" if traction != "none" else ", no steady state")
+
+    def values(self) -> dict[str, str]:
         return {
-            "real_time_factor": f"{self._factor:g}",
+            "predicted_phase": self.phase,
+            "predicted_frequency_hz": "none"
+            if self.frequency_hz is None
+            else f"{self.frequency_hz:.6g}",
+            **self.population.values(),
+        }
+
+    def close(self) -> None:
+        """Wait for the population analysis thread (shutdown)."""
+        self.population.close()
+
+
+@dataclass
+class RunState:
+    """What the node tells the diagnostics each period (the rest they read from the objects
+    they were given)."""
+
+    samples: int  #: index k of the last published sample
+    paused: bool
+    real_time_factor: float  #: requested
+    params: Params  #: the parameters the simulator runs
+    simulation_error: str  #: the last failure of the simulator ("" = none)
+
+
+class NodeDiagnostics:
+    """The node's /diagnostics: the values of docs/node.md and the level of :func:`status`,
+    once per :data:`DIAGNOSTICS_PERIOD`; also watches the graph for another node with the same
+    fully qualified name.
+
+    ``node``: the rclpy node (its name, logger, clock and graph); ``publisher``: of
+    /diagnostics; ``model``, ``publish_rate`` [Hz], ``tick_budget_s`` [s]: fixed settings; the
+    node's ``sim``, ``pacer``, ``encoder``, ``output`` (publishing budget), ``recorder`` and
+    ``predictions``, read each period; ``tick_jitter``: the node's list of tick jitters [s]."""
+
+    def __init__(
+        self,
+        node: Node,
+        publisher: Publisher,
+        *,
+        model: str,
+        publish_rate: float,
+        tick_budget_s: float,
+        sim: Simulator,
+        pacer: Pacer,
+        encoder: StreamEncoder,
+        output: PublishBudget,
+        recorder: NodeRecorder,
+        predictions: Predictions,
+        tick_jitter: list[float],
+    ):
+        self._node = node
+        self._pub = publisher
+        self._model = model
+        self._rate = publish_rate
+        self._tick_budget = tick_budget_s
+        self._sim = sim
+        self._pacer = pacer
+        self._encoder = encoder
+        self._output = output
+        self._recorder = recorder
+        self._predictions = predictions
+        self._tick_jitter = tick_jitter
+        self._last_overruns = 0
+        self._last_capped = 0
+        self._last_budget_exceeded = 0
+        self._last_nonfinite: dict[str, int] = {}
+        self.duplicates = 0  #: other nodes with this node's name on the graph
+
+    def values(self, run: RunState) -> dict[str, str]:
+        """The key-value table of one /diagnostics status (docs/node.md)."""
+        now = time.monotonic()
+        achieved = None if run.paused else self._pacer.achieved_factor(now)
+        p50, p99 = jitter_percentiles(self._tick_jitter)
+        path = self._recorder.path
+        pred = self._predictions.values()
+        return {
+            "real_time_factor": f"{run.real_time_factor:g}",
             "achieved_real_time_factor": "" if achieved is None else f"{achieved:.4g}",
-            "predicted_phase": phase,
-            "predicted_frequency_hz": "none" if freq is None else f"{freq:.6g}",
-            **self._population.values(),
+            "predicted_phase": pred.pop("predicted_phase"),
+            "predicted_frequency_hz": pred.pop("predicted_frequency_hz"),
+            **pred,
             "overruns": str(self._pacer.overruns),
-            "recording_path": str(self._recorder.path) if self._recorder is not None else "",
-            "recording_error": self._recording_error,
+            "recording_path": "" if path is None else str(path),
+            "recording_error": self._recorder.error,
             "model": self._model,
             "publish_rate": f"{self._rate:g}",
-            "samples": str(self._k),
+            "samples": str(run.samples),
             "simulated_time_s": f"{self._sim.t:.6g}",
             "lag_s": f"{self._pacer.lag_s(now):.3g}",
             "resyncs": str(self._pacer.resyncs),
             "tick_jitter_p50_s": f"{p50:.3g}",
             "tick_jitter_p99_s": f"{p99:.3g}",
-            "paused": str(self._paused).lower(),
+            "paused": str(run.paused).lower(),
             "regime": str(self._sim.regime),
             "non_finite_replaced": str(self._encoder.nonfinite_total),
             "budget_exceeded": str(self._sim.budget_exceeded),
@@ -204,31 +335,32 @@ class DiagnosticsMixin:
                 f"{k}={v}" for k, v in sorted(self._encoder.nonfinite.items())
             ),
             "degenerate_parameters": "; ".join(
-                filter(None, (degenerate(self._params), self._analysis_error))
+                filter(None, (degenerate(run.params), self._predictions.error))
             ),
-            "duplicate_nodes": str(self._duplicates),
-            "simulation_error": self._simulation_error,
+            "duplicate_nodes": str(self.duplicates),
+            "simulation_error": run.simulation_error,
             "output_capped": str(self._output.capped),
         }
 
-    def _check_duplicates(self) -> None:
+    def check_duplicates(self) -> None:
         """Count the other nodes with this node's name on the graph; log when it changes."""
+        node = self._node
         try:
-            names = self.get_node_names_and_namespaces()
+            names = node.get_node_names_and_namespaces()
         except Exception:  # noqa: BLE001 - the graph is advisory; never stop the node for it
             return
-        me = (self.get_name(), self.get_namespace())
+        me = (node.get_name(), node.get_namespace())
         dup = max(0, sum(1 for n in names if tuple(n) == me) - 1)
-        if dup > self._duplicates:
-            self.get_logger().warning(
-                f"{dup + 1} nodes named {self.get_fully_qualified_name()} on the graph: their "
+        if dup > self.duplicates:
+            node.get_logger().warning(
+                f"{dup + 1} nodes named {node.get_fully_qualified_name()} on the graph: their "
                 "streams mix on the same topics; give each its own namespace (-r __ns:=/fa2)"
             )
-        elif dup < self._duplicates and dup == 0:
-            self.get_logger().info(
-                f"no other node named {self.get_fully_qualified_name()} on the graph any more"
+        elif dup < self.duplicates and dup == 0:
+            node.get_logger().info(
+                f"no other node named {node.get_fully_qualified_name()} on the graph any more"
             )
-        self._duplicates = dup
+        self.duplicates = dup
 
     def _new_nonfinite(self) -> dict[str, int]:
         """Non-finite values replaced since the last call, per signal."""
@@ -236,27 +368,30 @@ class DiagnosticsMixin:
         last, self._last_nonfinite = self._last_nonfinite, now
         return {k: v - last.get(k, 0) for k, v in now.items() if v > last.get(k, 0)}
 
-    def _publish_diagnostics(self) -> None:
-        self._check_duplicates()
-        values = self.diagnostics_values()
+    def publish(self, run: RunState, t0_ns: int) -> None:
+        """Publish (and record) the status of the period that ends now; ``t0_ns``: the stamp
+        origin (the recorded message's log time before the first sample)."""
+        node = self._node
+        self.check_duplicates()
+        values = self.values(run)
         overruns, budget = self._pacer.overruns, self._sim.budget_exceeded
         capped = self._output.capped
         level, message, warning = status(
             Period(
-                paused=self._paused,
-                factor=self._factor,
+                paused=run.paused,
+                factor=run.real_time_factor,
                 achieved=values["achieved_real_time_factor"],
                 new_overruns=overruns - self._last_overruns,
                 resyncs=self._pacer.resyncs,
                 new_budget_exceeded=budget - self._last_budget_exceeded,
                 tick_budget_s=self._tick_budget,
                 regime=values["regime"],
-                recording_error=self._recording_error,
+                recording_error=self._recorder.error,
                 new_nonfinite=self._new_nonfinite(),
                 degenerate=values["degenerate_parameters"],
-                duplicates=self._duplicates,
-                node=self.get_fully_qualified_name(),
-                simulation_error=self._simulation_error,
+                duplicates=self.duplicates,
+                node=node.get_fully_qualified_name(),
+                simulation_error=run.simulation_error,
                 new_output_capped=capped - self._last_capped,
                 max_output=self._output.max_samples,
             )
@@ -264,21 +399,19 @@ class DiagnosticsMixin:
         self._last_overruns, self._last_budget_exceeded = overruns, budget
         self._last_capped = capped
         if warning:
-            self.get_logger().warning(warning)
+            node.get_logger().warning(warning)
         entry = DiagnosticStatus(
             level=_DIAG_LEVEL[level],
-            name=f"{self.get_name()}: simulation",
+            name=f"{node.get_name()}: simulation",
             message=message,
-            hardware_id=self.get_fully_qualified_name(),
+            hardware_id=node.get_fully_qualified_name(),
             values=[KeyValue(key=k, value=v) for k, v in values.items()],
         )
         msg = DiagnosticArray(status=[entry])
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(msg)
-        if self._recorder is not None:
-            self._recording(
-                self._recorder.write,
-                "/diagnostics",
+        msg.header.stamp = node.get_clock().now().to_msg()
+        self._pub.publish(msg)
+        if self._recorder.active:
+            self._recorder.write_diagnostics(
                 bytes(serialize_message(msg)),
-                self._encoder.stamp(self._k) if self._k else self._t0,
+                self._encoder.stamp(run.samples) if run.samples else t0_ns,
             )

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import sys
 import time
-import warnings
+from typing import Any
 
 import rclpy
 import rclpy.executors
@@ -30,28 +30,28 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
-from mc_ros.bag import SessionRecorder, StreamEncoder, cdr
+from mc_ros.bag import StreamEncoder, cdr
 from mc_ros.bag.streams import FLOAT64_TOPICS, NODE_NAME, TRACTION_TOPIC, stream_qos_depth
 from mc_ros.core.params import PARAM_SPECS, ParameterError, Params
-from mc_ros.core.population.background import BackgroundAnalysis
-from mc_ros.ros import diagnostics, parameters
+from mc_ros.ros import diagnostics
 from mc_ros.ros.budget import PublishBudget
-from mc_ros.ros.diagnostics import DiagnosticsMixin
+from mc_ros.ros.diagnostics import NodeDiagnostics, Predictions, RunState
 from mc_ros.ros.lifecycle import ros_process
 from mc_ros.ros.parameters import (  # noqa: F401 - DEFAULT_STOCHASTIC_PRESET, MODELS: 0.2 names
     DEFAULT_STOCHASTIC_PRESET,
     DEFAULT_TICK_RATE,
     MODELS,
-    ParametersMixin,
-    PendingChanges,
+    ParameterGate,
+    settings_spec,
 )
-from mc_ros.ros.recording import RecordingMixin
+from mc_ros.ros.rclpy_private import ExplainingNode, on_parameter_event, start_overrides
+from mc_ros.ros.recording import NodeRecorder
 from mc_ros.sim import make_simulator
 from mc_ros.sim.pacing import Pacer
 from mc_ros.util.cli import console_main
@@ -71,38 +71,45 @@ SERVICE_QUEUE_DEPTH = 1000
 WARM_UP_BUDGET = 2.0
 
 
-class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
-    """The real-time simulation node (see module docstring and docs/node.md)."""
+class SimNode(ExplainingNode):
+    """The real-time simulation node (see module docstring and docs/node.md).
 
-    def __init__(self, **kwargs):
+    It owns three parts, each given what it uses: :attr:`gate`
+    (:class:`~mc_ros.ros.parameters.ParameterGate`: declarations, checks, pending changes),
+    :attr:`recorder` (:class:`~mc_ros.ros.recording.NodeRecorder`) and :attr:`diagnostics`
+    (:class:`~mc_ros.ros.diagnostics.NodeDiagnostics`, with the theories' predictions in
+    :attr:`predictions`). The node itself keeps the run: simulator, pacing, stamps, the tick
+    and the services."""
+
+    def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, **kwargs)
-        # ---- parameters (ParametersMixin) -----------------------------------------------------
-        model = self._declare_parameters()
-        self.add_pre_set_parameters_callback(self._pre_set)
-        self.add_on_set_parameters_callback(self._on_set)
-        self.add_post_set_parameters_callback(self._post_set)
+        log = self.get_logger()
+        # ---- parameters ------------------------------------------------------------------------
+        self.gate = gate = ParameterGate(self, start_overrides(self))
+        self.explain_refusal = gate.explain
+        model = gate.declare()
+        rate = gate.publish_rate
+        self._dt = 1.0 / rate
 
-        # ---- simulator -----------------------------------------------------------------------
-        self._analysis_error = ""
+        # ---- simulator ---------------------------------------------------------------------------
         self._simulation_error = ""  # the last failure of the simulator ("" = none)
         self._last_change: tuple[Params, list[str]] | None = None  # undone when it fails
         self._reverting: list[str] | None = None
         self._halted = False  # the simulator failed with nothing to revert
-        self._sim = make_simulator(model, self._params, seed=self._seed, sample_period=self._dt)
+        self._sim = make_simulator(model, gate.params, seed=gate.seed, sample_period=self._dt)
         try:  # compile the numba kernels before the clock starts (a throwaway copy)
             make_simulator(
-                model, self._params, seed=self._seed, sample_period=self._dt
+                model, gate.params, seed=gate.seed, sample_period=self._dt
             ).advance_samples(1, budget_s=WARM_UP_BUDGET)
         except Exception as exc:  # noqa: BLE001
-            self.get_logger().warning(f"kernel warm-up failed: {exc}")
-        self._prediction = self._predict(self._params)
-        self._population = BackgroundAnalysis()  # population theory, off the tick (issue 14)
-        self._population.submit(self._params)
+            log.warning(f"kernel warm-up failed: {exc}")
+        self.predictions = Predictions(log)  # the population model runs off the tick
+        self.predictions.update(gate.params)
 
-        # ---- publishers ----------------------------------------------------------------------
-        self._stream_qos = QoSProfile(
+        # ---- publishers --------------------------------------------------------------------------
+        stream_qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST,
-            depth=stream_qos_depth(self._rate),
+            depth=stream_qos_depth(rate),
             reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.VOLATILE,
         )
@@ -111,130 +118,181 @@ class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
         # spin, and the six streams share one QoS, so one warning source suffices.
         quiet = PublisherEventCallbacks(use_default_callbacks=False)
         self._pubs = {
-            name: self.create_publisher(Float64, name, self._stream_qos, event_callbacks=quiet)
+            name: self.create_publisher(Float64, name, stream_qos, event_callbacks=quiet)
             for name in FLOAT64_TOPICS
         }
         self._pubs[TRACTION_TOPIC] = self.create_publisher(
-            WrenchStamped, TRACTION_TOPIC, self._stream_qos
+            WrenchStamped, TRACTION_TOPIC, stream_qos
         )
-        self._diag_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", self._diag_qos)
+        diag_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", diag_qos)
         self._clock_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-        self._clock_pub = None
-        self._wrap_parameter_events()
+        self._clock_pub: Publisher | None = None
 
-        # ---- services --------------------------------------------------------------------------
+        # ---- services ----------------------------------------------------------------------------
         srv_qos = QoSProfile(depth=SERVICE_QUEUE_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
         self.create_service(Trigger, "~/reset", self._on_reset, qos_profile=srv_qos)
         self.create_service(SetBool, "~/pause", self._on_pause, qos_profile=srv_qos)
 
-        # ---- state, timers -------------------------------------------------------------------
-        self._recorder: SessionRecorder | None = None
-        self._recording_error = ""
+        # ---- the run: stamps, pacing, budgets; recording and diagnostics -------------------------
         self._k = 0  # global sample index of the last published sample (stamps continue)
         self._paused = False
-        self._last_overruns = 0
-        self._last_capped = 0
-        self._last_nonfinite: dict[str, int] = {}
-        self._duplicates = 0  # other nodes with this name on the graph
         self._tick_jitter: list[float] = []
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
         tick_rate = float(self.get_parameter("tick_rate").value)
-        self._tick_period = 1.0 / min(tick_rate, self._rate)
+        self._tick_period = 1.0 / min(tick_rate, rate)
         self._tick_budget = TICK_BUDGET_FRACTION * self._tick_period
-        self._last_budget_exceeded = 0
         self._output = PublishBudget(OUTPUT_BUDGET_FRACTION * self._tick_period)
         # t0 and the pacing start at the first tick (after a recording has been opened), so
         # start-up work is not counted as lag
         self._t0 = self.get_clock().now().nanoseconds
-        self._encoder = StreamEncoder(
-            self._rate, self._t0, str(self.get_parameter("frame_id").value)
-        )
-        self._pacer = Pacer(self._rate, self._factor)
+        self._encoder = StreamEncoder(rate, self._t0, str(self.get_parameter("frame_id").value))
+        self._pacer = Pacer(rate, gate.real_time_factor)
         self._started = False
         self._last_tick: float | None = None
-        if self._factor != 1.0:
+        self.recorder = NodeRecorder(
+            log,
+            namespace=self.get_namespace(),
+            node_name=self.get_name(),
+            encoder=self._encoder,
+            stream_qos=stream_qos,
+            diagnostics_qos=diag_qos,
+            clock_qos=self._clock_qos,
+            record_off=gate.record_off,
+        )
+        on_parameter_event(self, lambda msg: self.recorder.parameter_event(msg, self._k + 1))
+        self.diagnostics = NodeDiagnostics(
+            self,
+            diag_pub,
+            model=model,
+            publish_rate=rate,
+            tick_budget_s=self._tick_budget,
+            sim=self._sim,
+            pacer=self._pacer,
+            encoder=self._encoder,
+            output=self._output,
+            recorder=self.recorder,
+            predictions=self.predictions,
+            tick_jitter=self._tick_jitter,
+        )
+        if gate.real_time_factor != 1.0:
             self._ensure_clock_pub()
+
+        # ---- timers ------------------------------------------------------------------------------
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._timer = self.create_timer(self._tick_period, self._tick, clock=steady)
         self._diag_timer = self.create_timer(
             diagnostics.DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=steady
         )
+        # The population theory's prediction takes ~0.15 s (off the tick): the first line says
+        # the paper's at once, the tick logs the population's beside it when it is ready.
+        self._start_prediction_logged = False
+        log.info(
+            f"{model} model at {rate:g} Hz, real_time_factor {gate.real_time_factor:g}, "
+            f"seed {gate.seed}; {self.predictions.paper_text()} (paper's mean field), "
+            f"population theory: {self.predictions.population_text() or 'computing'}; "
+            f"topics under {self.get_namespace()}"
+        )
+        self._log_start_prediction()
+
+    # =========================================================================================
+    # state seen by the diagnostics
+    # =========================================================================================
+    def run_state(self) -> RunState:
+        return RunState(
+            samples=self._k,
+            paused=self._paused,
+            real_time_factor=self._pacer.factor,
+            params=self.gate.params,
+            simulation_error=self._simulation_error,
+        )
+
+    def diagnostics_values(self) -> dict[str, str]:
+        """The /diagnostics values now (docs/node.md)."""
+        return self.diagnostics.values(self.run_state())
+
+    def _publish_diagnostics(self) -> None:
+        self.diagnostics.publish(self.run_state(), self._t0)
+
+    def _log_start_prediction(self) -> None:
+        """Once the population analysis of the start parameters is done: say it, beside the
+        paper's prediction (one line, once)."""
+        if self._start_prediction_logged:
+            return
+        text = self.predictions.population_text()
+        if text is None:
+            return
+        self._start_prediction_logged = True
         self.get_logger().info(
-            f"{model} model at {self._rate:g} Hz, real_time_factor {self._factor:g}, "
-            f"seed {self._seed}; predicted phase {self._prediction[0]}"
-            + (f" ({self._prediction[1]:.3g} Hz)" if self._prediction[1] else "")
-            + f"; topics under {self.get_namespace()}"
+            f"start parameters: {text}; paper's mean field: {self.predictions.paper_text()}"
         )
 
     # =========================================================================================
     # tick
     # =========================================================================================
-    def _predict(self, p: Params) -> tuple[str, float | None]:
-        try:
-            from mc_ros.core.model import analyse
-
-            # extreme but valid parameters overflow inside the analysis; /diagnostics flags
-            # them (degenerate_parameters), so numpy's warnings would only be noise
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                r = analyse(p)
-            self._analysis_error = ""
-            return r.phase, r.oscillation_frequency_hz
-        except Exception as exc:  # noqa: BLE001
-            self._analysis_error = f"the linear analysis fails ({type(exc).__name__})"
-            self.get_logger().warning(f"linear analysis failed: {type(exc).__name__}: {exc}")
-            return "unknown", None
-
     def _apply_pending(self, now: float) -> None:
-        d = self._pending
+        failure = self.recorder.take_deferred()
+        if failure is not None:
+            self.recorder.failed(failure)
+        d = self.gate.take_pending()
         if not d:
             return
-        self._pending = PendingChanges()
-        if d.recording_failed is not None:
-            self._recording_failed(d.recording_failed)
+        log = self.get_logger()
         if d.params is not None:
             self._apply_params(d.params, sorted(d.param_names))
         if d.real_time_factor is not None:
-            self._factor = d.real_time_factor
-            self._pacer.set_factor(self._factor, now)
-            if self._factor != 1.0:
+            factor = d.real_time_factor
+            self._pacer.set_factor(factor, now)
+            if factor != 1.0:
                 self._ensure_clock_pub()
-            self.get_logger().info(f"real_time_factor = {self._factor:g}")
+            log.info(f"real_time_factor = {factor:g}")
         if d.frame_id is not None:
             self._encoder.frame_id = d.frame_id
-            self.get_logger().info(f"frame_id = {d.frame_id!r}")
+            log.info(f"frame_id = {d.frame_id!r}")
         if d.record is not None:
-            if d.record and self._recorder is None:
+            if d.record and not self.recorder.active:
                 self._start_recording()
-            elif not d.record and self._recorder is not None:
-                self._stop_recording()
+            elif not d.record and self.recorder.active:
+                self.recorder.stop()
+
+    def _start_recording(self) -> None:
+        gate = self.gate
+        self.recorder.start(
+            record_dir=gate.record_dir,
+            params=gate.params,
+            publish_rate=gate.publish_rate,
+            model=gate.model,
+            seed=self._sim.seed,
+            settings={name: self.get_parameter(name).value for name in settings_spec()},
+            first_sample=self._k + 1,
+            simulated_time_s=self._sim.t,
+            clock_published=self._clock_pub is not None,
+        )
 
     def _apply_params(self, new: Params, names: list[str]) -> None:
+        gate, log = self.gate, self.get_logger()
         try:
             events = self._sim.set_params(new)
         except ParameterError as exc:  # the simulator refused what the checks let pass
-            self.get_logger().error(f"parameter change not applied: {exc}; reverting")
-            self.set_parameters(parameters.as_parameters(self._params, names))
-            self._pending.params = None
-            self._pending.param_names = set()
+            log.error(f"parameter change not applied: {exc}; reverting")
+            gate.set_model_values(gate.params, names)
+            gate.drop_pending_params()
             return
-        old, self._params = self._params, new
+        old, gate.params = gate.params, new
         if self._reverting != names:  # a change of the user's: the last failure is over
             self._last_change, self._simulation_error, self._halted = (old, names), "", False
         self._reverting = None
-        self._prediction = self._predict(new)
-        self._population.submit(new)
+        self.predictions.update(new)
         k = self._k + 1
         txt = ", ".join(f"{n} = {getattr(new, n):g} {PARAM_SPECS[n].unit}" for n in names)
-        self.get_logger().info(
+        log.info(
             f"applied {txt} from sample k = {k} (t = {k * self._dt:.3f} s); "
-            f"predicted phase {self._prediction[0]}"
+            f"predicted phase {self.predictions.phase}"
         )
         for ev in events:
-            self.get_logger().info(f"simulator: {ev}")
+            log.info(f"simulator: {ev}")
         bad = diagnostics.degenerate(new)
         if bad:
-            self.get_logger().warning(f"degenerate parameters: {bad}")
+            log.warning(f"degenerate parameters: {bad}")
 
     def _simulation_failed(self, exc: Exception) -> None:
         """The simulator raised: undo the last parameter change (applied at the next tick), or,
@@ -244,9 +302,9 @@ class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
         if self._last_change is not None:
             old, names = self._last_change
             self._last_change, self._reverting = None, names
-            txt = ", ".join(f"{n} = {getattr(self._params, n):g}" for n in names)
+            txt = ", ".join(f"{n} = {getattr(self.gate.params, n):g}" for n in names)
             self._simulation_error = f"{error} (with {txt}; reverted)"
-            self.set_parameters(parameters.as_parameters(old, names))
+            self.gate.set_model_values(old, names)
         else:
             self._simulation_error = (
                 f"{error}; the stream stopped (change a parameter or call ~/reset)"
@@ -273,8 +331,9 @@ class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
         if n > 0:
             m = self._produce(n)
             self._pacer.produced(m, time.monotonic())
-        if self._recorder is not None:
-            self._recording(self._recorder.poll)
+        self.recorder.poll()
+        if not self._start_prediction_logged:
+            self._log_start_prediction()
 
     def _produce(self, n: int) -> int:
         if self._halted:
@@ -296,13 +355,11 @@ class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
             publish = self._pubs[name].publish
             for data in datas:
                 publish(data)
-        if self._recorder is not None:
-            self._recording(self._recorder.write_batch, batch)
+        self.recorder.write_batch(batch)
         if self._clock_pub is not None:  # once the factor was != 1, stamps are simulated time
             data = cdr.clock(batch.stamps[-1])
             self._clock_pub.publish(data)
-            if self._recorder is not None:
-                self._recording(self._record_clock, data, batch.stamps[-1])
+            self.recorder.write_clock(data, batch.stamps[-1])
         self._output.spent(m, time.perf_counter() - t_out)
         return m
 
@@ -313,22 +370,22 @@ class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
     # =========================================================================================
     # services
     # =========================================================================================
-    def _on_reset(self, request, response):
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         self._apply_pending(time.monotonic())
-        self._sim.reset(seed=self._seed)
+        seed = self.gate.seed
+        self._sim.reset(seed=seed)
         self._halted, self._simulation_error = False, ""
         k = self._k + 1
-        if self._recorder is not None:  # the analysis cuts the recording here
-            self._recording(self._recorder.reset, k, self._seed)
+        self.recorder.reset(k, seed)  # the analysis cuts the recording here
         response.success = True
         response.message = (
-            f"reset with seed {self._seed}: simulated time restarts at 0 from "
+            f"reset with seed {seed}: simulated time restarts at 0 from "
             f"sample k = {k} (stamps continue)"
         )
         self.get_logger().info(response.message)
         return response
 
-    def _on_pause(self, request, response):
+    def _on_pause(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         now = time.monotonic()
         if request.data and not self._paused:
             self._paused = True
@@ -347,8 +404,8 @@ class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
     # =========================================================================================
     def shutdown(self) -> None:
         """Finish the recording and the population analysis thread (idempotent)."""
-        self._stop_recording()
-        self._population.close()
+        self.recorder.stop()
+        self.predictions.close()
 
 
 _HELP = """usage: sim_node [--ros-args -p NAME:=VALUE ... --params-file FILE -r __ns:=/NS]

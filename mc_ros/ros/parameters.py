@@ -6,8 +6,10 @@ and range (counts as INTEGER, the rest as DOUBLE); :func:`settings_spec` lists t
 settings. A change accepted by the set-parameters callbacks is held in :class:`PendingChanges`
 and applied at the start of the next tick, so it takes effect from the next sample computed.
 
-:class:`ParametersMixin` holds the parameter half of :class:`mc_ros.ros.node.SimNode`. Where
-rclpy's own checks are loose it makes them exact, and every refusal names the parameter:
+:class:`ParameterGate` is the parameter part of :class:`mc_ros.ros.node.SimNode`, through
+rclpy's public pre-set / on-set / post-set callbacks (rclpy's descriptor refusals are worded by
+:meth:`ParameterGate.explain`, hooked in by :mod:`mc_ros.ros.rclpy_private`). Where rclpy's
+own checks are loose it makes them exact, and every refusal names the parameter:
 
 * a range is checked exactly (rclpy accepts any value within 1e-6, relative, of an end:
   ``real_time_factor = 1000.0001`` for [0.001, 1000]);
@@ -23,7 +25,7 @@ from __future__ import annotations
 import math
 import sys
 import unicodedata
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -35,6 +37,7 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.exceptions import ParameterNotDeclaredException
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from mc_ros.bag.parameter_events import type_name
@@ -53,13 +56,12 @@ __all__ = [
     "model_entries",
     "descriptor",
     "double_from_integer",
-    "coerce_int_overrides",
     "DOUBLE_SETTINGS",
     "PendingChanges",
     "control_character",
     "in_range",
     "UnknownParameterError",
-    "ParametersMixin",
+    "ParameterGate",
 ]
 
 #: Highest tick rate [Hz]: samples are published in batches, never with a timer per sample.
@@ -248,24 +250,11 @@ def double_from_integer(p: Parameter, declared_type: int | None) -> Parameter:
     return p
 
 
-def coerce_int_overrides(overrides: Any) -> None:
-    """Params-file INTEGER values for DOUBLE parameters (``k_s: 1``) become doubles, in place
-    (``overrides``: rclpy's name -> Parameter map of the command line and params files)."""
-    if not isinstance(overrides, dict):
-        return
-    doubles = {n for n, s in PARAM_SPECS.items() if not (s.count or s.boolean)} | DOUBLE_SETTINGS
-    for name in list(overrides):
-        p = overrides[name]
-        if name in doubles and p.type_ == Parameter.Type.INTEGER:
-            overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(p.value))
-
-
 @dataclass
 class PendingChanges:
     """Changes accepted by a set-parameters callback, applied at the start of the next tick.
 
-    ``params``/``param_names``: the new model parameters and which were set;
-    ``recording_failed``: a recording error raised inside a callback (handled in the tick).
+    ``params``/``param_names``: the new model parameters and which were set.
     """
 
     params: Params | None = None
@@ -273,18 +262,10 @@ class PendingChanges:
     real_time_factor: float | None = None
     frame_id: str | None = None
     record: bool | None = None
-    recording_failed: str | None = None
 
     def __bool__(self) -> bool:
         return any(
-            v is not None
-            for v in (
-                self.params,
-                self.real_time_factor,
-                self.frame_id,
-                self.record,
-                self.recording_failed,
-            )
+            v is not None for v in (self.params, self.real_time_factor, self.frame_id, self.record)
         )
 
 
@@ -315,18 +296,39 @@ class UnknownParameterError(McRosError, ParameterNotDeclaredException):
         )
 
 
-class ParametersMixin:
-    """The parameter methods of SimNode: :meth:`_declare_parameters` declares every parameter
-    and sets ``_model``, ``_params``, ``_seed``, ``_rate``, ``_dt``, ``_factor``,
-    ``_record_dir`` and ``_pending``; the callbacks check and hold the changes."""
+class ParameterGate:
+    """sim_node's parameters: declares them on ``node``, checks every change, holds the
+    accepted ones in :attr:`pending` until the next tick.
 
-    def _declare_parameters(self) -> str:
-        """Declare the settings and the model parameters; the model's name."""
-        self._allowed: dict[str, str] = {}
-        self._types: dict[str, int] = {}
-        coerce_int_overrides(getattr(self, "_parameter_overrides", None))
+    ``node``: the rclpy node (its public parameter API only); ``start``: its start values,
+    name -> Parameter (:func:`mc_ros.ros.rclpy_private.start_overrides`). :meth:`declare`
+    declares every parameter and registers the pre-set (integers for doubles, unknown names
+    refused), on-set (exact ranges, control characters, the model's own checks) and post-set
+    (the pending changes) callbacks; :meth:`explain` words the refusals of rclpy's descriptor
+    check. The node applies the pending changes and reports what it applied
+    (:attr:`params`)."""
+
+    def __init__(self, node: Node, start: Mapping[str, Parameter]):
+        self._node = node
+        self._start = dict(start)
+        self.allowed: dict[str, str] = {}  #: name -> "allowed: ..." text of the refusals
+        self.types: dict[str, int] = {}  #: name -> declared ParameterType
+        self._ranges: dict[str, FloatingPointRange] = {}
+        self.model = ""
+        self.params = Params()  #: the model parameters the simulator runs (set by the node)
+        self.seed = 0
+        self.publish_rate = 1.0  #: [Hz]
+        self.real_time_factor = 1.0
+        self.record_dir = ""
+        self.pending = PendingChanges()
+
+    # ---- declaration --------------------------------------------------------------------------
+    def declare(self) -> str:
+        """Declare the settings and the model parameters (ParameterError on a bad start
+        value), register the callbacks; the model's name."""
+        node = self._node
         settings = settings_spec()
-        model = self._declare("model", settings["model"])
+        model = str(self._declare("model", settings["model"]))
         if model not in MODELS:
             raise ParameterError(f"model = {model!r}: expected one of {', '.join(MODELS)}")
         settings["tick_rate"]["default"] = DEFAULT_TICK_RATE[model]
@@ -334,92 +336,104 @@ class ParametersMixin:
             self._declare(name, settings[name])
         for name, entry in model_entries(model_defaults(model)).items():
             self._declare(name, entry)
-        self._warn_unknown_overrides()
-        values = {name: self.get_parameter(name).value for name in PARAM_SPECS}
+        self._warn_unknown_start_values()
+        values = {name: node.get_parameter(name).value for name in PARAM_SPECS}
         try:
-            self._params = Params.from_mapping(values, ignore=())
+            self.params = Params.from_mapping(values, ignore=())
         except ParameterError as exc:
             raise ParameterError(f"initial parameters: {exc}") from None
-        self._model = model
-        self._seed = int(self.get_parameter("seed").value)
-        self._rate = float(self.get_parameter("publish_rate").value)
-        self._dt = 1.0 / self._rate
-        self._factor = float(self.get_parameter("real_time_factor").value)
-        self._record_dir = str(self.get_parameter("record_dir").value)
-        self._pending = PendingChanges(record=True if self.get_parameter("record").value else None)
+        self.model = model
+        self.seed = int(node.get_parameter("seed").value)
+        self.publish_rate = float(node.get_parameter("publish_rate").value)
+        self.real_time_factor = float(node.get_parameter("real_time_factor").value)
+        self.record_dir = str(node.get_parameter("record_dir").value)
+        self.pending = PendingChanges(record=True if node.get_parameter("record").value else None)
+        node.add_pre_set_parameters_callback(self._pre_set)
+        node.add_on_set_parameters_callback(self._on_set)
+        node.add_post_set_parameters_callback(self._post_set)
         return model
 
-    def _declare(self, name: str, entry: dict) -> Any:
+    def _declare(self, name: str, entry: dict[str, Any]) -> Any:
         d, allowed = descriptor(name, entry)
-        self._allowed[name] = allowed
-        self._types[name] = entry["type"]
+        self.allowed[name] = allowed
+        self.types[name] = entry["type"]
+        if d.floating_point_range:
+            self._ranges[name] = d.floating_point_range[0]
+        start = self._start.get(name)
         try:
-            value = self.declare_parameter(name, entry["default"], d).value
+            if entry["type"] == ParameterType.PARAMETER_DOUBLE and _is_integer(start):
+                # a params file's ``k_s: 1`` for a DOUBLE: declared as the double
+                assert start is not None
+                value = self._node.declare_parameter(
+                    name, float(start.value), d, ignore_override=True
+                ).value
+            else:
+                value = self._node.declare_parameter(name, entry["default"], d).value
         except Exception as exc:  # noqa: BLE001 - rclpy's InvalidParameter*Exception
             raise ParameterError(f"{name}: {exc}; allowed: {allowed}".replace("\n", " ")) from None
         if isinstance(value, str) and control_character(value):
             raise ParameterError(self._control_reason(name, value))
+        if name in self._ranges and not in_range(value, self._ranges[name]):
+            raise ParameterError(self._refusal(name, value, "DOUBLE"))
         return value
+
+    def _known(self) -> list[str]:
+        return list(self._node.get_parameters_by_prefix(""))
+
+    def _warn_unknown_start_values(self) -> None:
+        """Warn about start values (``-p``, params file) that name no parameter of the node."""
+        known = self._known()
+        unknown = [n for n in self._start if n not in known]
+        if unknown:
+            self._node.get_logger().warning(
+                f"ignoring unknown parameter(s) given at start: {', '.join(map(repr, unknown))} "
+                f"(this node's parameters: {', '.join(known)})"
+            )
+
+    # ---- refusals -----------------------------------------------------------------------------
+    def _refusal(self, name: str, value: Any, type_name: str) -> str:
+        return f"{name} = {value!r} ({type_name}) refused: allowed {self.allowed[name]}"
 
     def _control_reason(self, name: str, value: str) -> str:
         return (
             f"{name} = {value!r} refused: control character {control_character(value)} "
-            f"(allowed: {self._allowed[name]}, printable characters only)"
+            f"(allowed: {self.allowed[name]}, printable characters only)"
         )
 
-    def _warn_unknown_overrides(self) -> None:
-        """Warn about start values (``-p``, params file) that name no parameter of the node."""
-        overrides = getattr(self, "_parameter_overrides", None) or {}
-        unknown = [n for n in overrides if n not in self._parameters]
-        if unknown:
-            self.get_logger().warning(
-                f"ignoring unknown parameter(s) given at start: {', '.join(map(repr, unknown))} "
-                f"(this node's parameters: {', '.join(self._parameters)})"
-            )
-
-    def _check_undeclared_parameters(self, parameter_list: list[Parameter]) -> None:
-        """rclpy's check, naming the parameter, and refusing ``''`` too."""
-        unknown = [
-            p.name
-            for p in parameter_list
-            if isinstance(p, Parameter) and p.name not in self._parameters
-        ]
-        if unknown:
-            raise UnknownParameterError(unknown, self._parameters)
-        super()._check_undeclared_parameters(parameter_list)
-
-    def _apply_floating_point_range(
-        self, parameter: Parameter, floating_point_range: FloatingPointRange
-    ):
-        """The range check made exact (the reason is rewritten by :meth:`_apply_descriptor`)."""
-        if in_range(parameter.value, floating_point_range):
-            return SetParametersResult(successful=True)
-        return SetParametersResult(successful=False, reason=f"{parameter.name} out of range")
-
-    def _apply_descriptor(self, parameter, descriptor=None, check_read_only=True):
-        """rclpy's type/range/read-only check, with a reason naming the parameter and range."""
-        result = super()._apply_descriptor(parameter, descriptor, check_read_only)
+    def explain(self, parameter: Parameter, rclpy_reason: str) -> str | None:
+        """The reason for a value rclpy's descriptor check refused (wrong type, out of range,
+        read-only), naming the parameter and its range; None for a name not declared here."""
         name = parameter.name
-        allowed = getattr(self, "_allowed", {})  # rclpy calls this during Node.__init__ too
-        if not result.successful and name in allowed:
-            if "read-only" in result.reason:
-                result.reason = (
-                    f"{name} is read-only: set it at start "
-                    f"(--ros-args -p {name}:=...); allowed: {allowed[name]}"
-                )
-            else:
-                result.reason = (
-                    f"{name} = {parameter.value!r} ({parameter.type_.name}) refused: "
-                    f"allowed {allowed[name]}"
-                )
-        return result
+        if name not in self.allowed:
+            return None
+        if "read-only" in rclpy_reason:
+            return (
+                f"{name} is read-only: set it at start "
+                f"(--ros-args -p {name}:=...); allowed: {self.allowed[name]}"
+            )
+        return self._refusal(name, parameter.value, parameter.type_.name)
 
+    # ---- the set-parameters callbacks -----------------------------------------------------------
     def _pre_set(self, params: list[Parameter]) -> list[Parameter]:
-        """Accept integers for DOUBLE parameters (``ros2 param set ... v_u 0``)."""
-        return [double_from_integer(p, self._types.get(p.name)) for p in params]
+        """Refuse names the node does not declare (``''`` too), naming them; accept integers
+        for DOUBLE parameters (``ros2 param set ... v_u 0``)."""
+        known = self._known()
+        unknown = [p.name for p in params if isinstance(p, Parameter) and p.name not in known]
+        if unknown:
+            raise UnknownParameterError(unknown, known)
+        return [double_from_integer(p, self.types.get(p.name)) for p in params]
 
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         for p in params:
+            fp_range = self._ranges.get(p.name)
+            if (
+                fp_range is not None
+                and p.type_ == Parameter.Type.DOUBLE
+                and not in_range(p.value, fp_range)
+            ):  # rclpy lets values within 1e-6 (relative) of an end through
+                return SetParametersResult(
+                    successful=False, reason=self._refusal(p.name, p.value, p.type_.name)
+                )
             if isinstance(p.value, str) and control_character(p.value):
                 return SetParametersResult(
                     successful=False, reason=self._control_reason(p.name, p.value)
@@ -427,16 +441,16 @@ class ParametersMixin:
         changes = {p.name: p.value for p in params if p.name in PARAM_SPECS}
         if changes:
             try:
-                (self._pending.params or self._params).replace(**changes)
+                (self.pending.params or self.params).replace(**changes)
             except ParameterError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
     def _post_set(self, params: list[Parameter]) -> None:
-        pending = self._pending
+        pending, log = self.pending, self._node.get_logger()
         changes = {p.name: p.value for p in params if p.name in PARAM_SPECS}
         if changes:
-            pending.params = (pending.params or self._params).replace(**changes)
+            pending.params = (pending.params or self.params).replace(**changes)
             pending.param_names.update(changes)
         for p in params:
             if p.name == "real_time_factor":
@@ -446,10 +460,37 @@ class ParametersMixin:
             elif p.name == "record":
                 pending.record = bool(p.value)
             elif p.name == "seed":
-                self._seed = int(p.value)
-                self.get_logger().info(f"seed = {self._seed} (used by the next ~/reset)")
+                self.seed = int(p.value)
+                log.info(f"seed = {self.seed} (used by the next ~/reset)")
             elif p.name == "record_dir":
-                self._record_dir = str(p.value)
-                self.get_logger().info(
-                    f"record_dir = {self._record_dir!r} (used when the next recording starts)"
-                )
+                self.record_dir = str(p.value)
+                log.info(f"record_dir = {self.record_dir!r} (used when the next recording starts)")
+
+    # ---- changes made by the node itself ------------------------------------------------------
+    def take_pending(self) -> PendingChanges:
+        """The changes accepted since the last call (applied by the node at a tick)."""
+        pending, self.pending = self.pending, PendingChanges()
+        return pending
+
+    def set_model_values(self, p: Params, names: Iterable[str]) -> None:
+        """Set the parameters ``names`` to their values in ``p`` (a revert: a normal change,
+        with its /parameter_events message)."""
+        self._node.set_parameters(as_parameters(p, names))
+
+    def drop_pending_params(self) -> None:
+        """Forget the pending model parameters (the simulator refused them)."""
+        self.pending.params = None
+        self.pending.param_names = set()
+
+    def record_off(self) -> None:
+        """Set ``record`` back to false (a recording failed) without a pending restart."""
+        self.pending.record = None
+        try:
+            self._node.set_parameters([Parameter("record", Parameter.Type.BOOL, False)])
+        except Exception as exc:  # noqa: BLE001
+            self._node.get_logger().warning(f"could not reset 'record': {exc}")
+        self.pending.record = None
+
+
+def _is_integer(p: Parameter | None) -> bool:
+    return p is not None and p.type_ == Parameter.Type.INTEGER
