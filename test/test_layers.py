@@ -239,6 +239,97 @@ def private_imports(imports: Iterable[Import]) -> list[Import]:
     ]
 
 
+def import_cycles(
+    imports: Iterable[Import], modules: frozenset[str] | None = None
+) -> list[list[Import]]:
+    """Cycles of imports between mc_ros modules (module-level and function-level imports alike;
+    ``if TYPE_CHECKING:`` ones never run, and the front door imports its names on first use,
+    so neither counts): one shortest cycle, as its imports in order, for each set of modules
+    that reach each other (a strongly connected component of the import graph). ``modules``:
+    the mc_ros modules (default: the package's)."""
+    modules = package_modules() if modules is None else modules
+    edges: dict[str, dict[str, Import]] = {}
+    for imp in imports:
+        a, b = imp.importer, imp.target
+        if imp.type_only or a == b or a in EXEMPT or b in EXEMPT or b not in modules:
+            continue
+        edges.setdefault(a, {}).setdefault(b, imp)
+    # Tarjan's strongly connected components, iteratively
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    components: list[list[str]] = []
+    for root in sorted(edges):
+        if root in index:
+            continue
+        work = [(root, iter(sorted(edges.get(root, {}))))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            node, children = work[-1]
+            child = next(children, None)
+            if child is not None:
+                if child not in index:
+                    index[child] = low[child] = len(index)
+                    stack.append(child)
+                    on_stack.add(child)
+                    work.append((child, iter(sorted(edges.get(child, {})))))
+                elif child in on_stack:
+                    low[node] = min(low[node], index[child])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[node])
+            if low[node] == index[node]:
+                component = []
+                while True:
+                    m = stack.pop()
+                    on_stack.discard(m)
+                    component.append(m)
+                    if m == node:
+                        break
+                if len(component) > 1:
+                    components.append(sorted(component))
+    cycles = []
+    for component in sorted(components):
+        inside = set(component)
+        start = component[0]
+        # breadth first from start back to start, inside the component
+        previous: dict[str, str] = {}
+        frontier = [start]
+        found = None
+        while frontier and found is None:
+            nxt = []
+            for m in frontier:
+                for t in sorted(edges.get(m, {})):
+                    if t not in inside:
+                        continue
+                    if t == start:
+                        found = m
+                        break
+                    if t not in previous:
+                        previous[t] = m
+                        nxt.append(t)
+                if found is not None:
+                    break
+            frontier = nxt
+        assert found is not None
+        path = [found]
+        while path[-1] != start:
+            path.append(previous[path[-1]])
+        path.reverse()
+        cycles.append([edges[a][b] for a, b in zip(path, path[1:] + [start])])
+    return cycles
+
+
+def _cycle_text(cycle: list[Import]) -> str:
+    """``a -> b -> a`` and, below, where each of those imports is written."""
+    chain = " -> ".join([imp.importer for imp in cycle] + [cycle[0].importer])
+    return chain + "".join(f"\n      {imp}" for imp in cycle)
+
+
 def test_the_walk_sees_the_package():
     """Guard against a walk that finds nothing (and so passes every rule)."""
     assert {"mc_ros.core.params", "mc_ros.ros.node", "mc_ros.bag.reader"} <= package_modules()
@@ -277,6 +368,36 @@ def test_the_rules_catch_a_bad_module():
     front = _imports_of(PKG / "__init__.py", door)
     assert sorted((imp.line, imp.type_only) for imp in front) == [(2, True), (3, False)]
     assert lines(exempt_imports_layer(front)) == [3]
+
+
+def test_the_cycle_rule_catches_a_cycle():
+    """A made-up cycle through a function-level import is found and reported as a path; an
+    ``if TYPE_CHECKING:`` import closes none."""
+    a = _imports_of(PKG / "bag" / "x.py", "from mc_ros.bag import reader\n")
+    b = _imports_of(
+        PKG / "bag" / "reader.py",
+        "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    import mc_ros.bag.y\n"
+        "def f():\n    from mc_ros.bag.y import g\n",
+    )
+    c = _imports_of(PKG / "bag" / "y.py", "import mc_ros.bag.x\n")
+    modules = package_modules() | {"mc_ros.bag.x", "mc_ros.bag.y"}
+    (cycle,) = import_cycles(a + b + c, modules)
+    assert not import_cycles(a + b[:2] + c, modules)  # without the function's import: none
+    assert [imp.importer for imp in cycle] == ["mc_ros.bag.reader", "mc_ros.bag.y", "mc_ros.bag.x"]
+    assert _cycle_text(cycle).splitlines()[0] == (
+        "mc_ros.bag.reader -> mc_ros.bag.y -> mc_ros.bag.x -> mc_ros.bag.reader"
+    )
+    assert "mc_ros/bag/reader.py:5: mc_ros.bag.reader imports mc_ros.bag.y" in _cycle_text(cycle)
+
+
+def test_no_import_cycles():
+    cycles = import_cycles(all_imports())
+    if cycles:
+        pytest.fail(
+            "import cycles between mc_ros modules:\n"
+            + "\n".join(f"  {_cycle_text(c)}" for c in cycles),
+            pytrace=False,
+        )
 
 
 def test_every_module_is_in_a_layer_package():

@@ -4,12 +4,12 @@
 Each run is the stochastic kernel (:class:`mc_ros.sim.StochasticSimulator`, started free as
 sim_node starts) at the segment's parameters and sample period, as long as the segment (at
 most :data:`MAX_RUN_S`), with a seed derived from the segment (:func:`ensemble_seeds`). Every
-run is analysed by the same code as the recording: :func:`~mc_ros.offline.analysis.inputs.
-recording_from_arrays` and :func:`~mc_ros.offline.analysis.segments.analyze` (the classifier,
-the slip detector), with the segment's transient. The ensemble reports, for n_m, n_c,
-traction and the slip frequency, the mean and the 5-95 % range of the per-run values, and the
-classes the runs were given. The runs share a wall-clock budget (:class:`Budget`): what has
-not finished when it runs out is left out, and the result says so.
+run is observed by the same code as the recording's segments: :func:`~mc_ros.offline.analysis.
+inputs.recording_from_arrays` and :func:`~mc_ros.offline.analysis.observe.observe` (the
+statistics, the slip detector, the classifier), with the segment's transient. The ensemble
+reports, for n_m, n_c, traction and the slip frequency, the mean and the 5-95 % range of the
+per-run values, and the classes the runs were given. The runs share a wall-clock budget
+(:class:`Budget`): what has not finished when it runs out is left out, and the result says so.
 
 For a recording of another simulator or of an experiment this is the model's answer; for
 mc_ros's own stochastic recordings it is a consistency check.
@@ -27,6 +27,8 @@ import numpy as np
 
 from mc_ros.core.labels import ObservedClass
 from mc_ros.core.params import Params
+from mc_ros.offline.analysis.inputs import recording_from_arrays
+from mc_ros.offline.analysis.observe import observe, segment_bounds, transient_duration
 
 __all__ = [
     "Budget",
@@ -123,8 +125,6 @@ class _Run:
 
 def _one_run(p: Params, seed: int, n: int, dt: float, rule, budget_s: float) -> _Run | None:
     """One kernel run of ``n`` samples analysed as a recording; None if out of budget."""
-    from mc_ros.offline.analysis.inputs import recording_from_arrays
-    from mc_ros.offline.analysis.segments import analyze
     from mc_ros.sim import StochasticSimulator
 
     sim = StochasticSimulator(p, seed=seed, sample_period=dt)
@@ -137,12 +137,17 @@ def _one_run(p: Params, seed: int, n: int, dt: float, rule, budget_s: float) -> 
         params=p,
         model="stochastic",
     )
-    seg = analyze(rec, rule=rule, predict_=False, ensemble=False).segments[0]
+    bounds = segment_bounds(rec)  # one segment: the run has no parameter change
+    b = bounds[0]
+    tr = transient_duration(rule, b["end"] - b["start"], None)
+    obs = observe(
+        rec, b["start"], b["end"], b["parameters"], rule, transient_s=tr, last=len(bounds) == 1
+    )
     values = {
-        q: (seg.stats[q].mean if q in seg.stats else None) for q in ("n_m", "n_c", "traction")
+        q: (obs.stats[q].mean if q in obs.stats else None) for q in ("n_m", "n_c", "traction")
     }
-    values["slip_frequency_hz"] = seg.slips.frequency_hz if seg.slips is not None else None
-    return _Run(seed, seg.observed_class, values)
+    values["slip_frequency_hz"] = obs.slips.frequency_hz if obs.slips is not None else None
+    return _Run(seed, obs.observed_class, values)
 
 
 def predict_stochastic(
