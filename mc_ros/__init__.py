@@ -8,6 +8,7 @@ The front door: the names a notebook or script needs, importable from ``mc_ros``
 >>> samples = sim.advance(1.0)                                   # 1 s of simulated time
 >>> bag = mc_ros.read_bag("test/data/sim_node_session")          # doctest: +SKIP
 >>> result = mc_ros.analyze("test/data/sim_node_session")        # doctest: +SKIP
+>>> mc_ros.get_theory("population").analyse(p).phase             # or mc_ros.THEORIES
 
 ``import mc_ros`` is cheap: each name is imported from its module on first use (numba, scipy,
 mcap, matplotlib load only then). The layers behind it, each importing only those before it
@@ -38,6 +39,8 @@ _EXPORTS: dict[str, str] = {
     "analyze": "mc_ros.offline.analysis",
     "load_recording": "mc_ros.offline.analysis",
     "recording_from_arrays": "mc_ros.offline.analysis",
+    "THEORIES": "mc_ros.core.theory",
+    "get_theory": "mc_ros.core.theory",
 }
 
 __all__ = [
@@ -51,12 +54,15 @@ __all__ = [
     "analyze",
     "load_recording",
     "recording_from_arrays",
+    "THEORIES",
+    "get_theory",
 ]  # the names of _EXPORTS (test/test_front_door.py checks), written out for static tools
 
 TYPE_CHECKING = False  # typing.TYPE_CHECKING without importing typing (mypy knows the name)
 if TYPE_CHECKING:  # for type checkers only: at run time the names come from __getattr__
     from mc_ros.bag import read_bag
     from mc_ros.core.params import ParameterError, Params, load_params
+    from mc_ros.core.theory import THEORIES, get_theory
     from mc_ros.offline.analysis import analyze, load_recording, recording_from_arrays
     from mc_ros.sim import make_simulator
     from mc_ros.util.errors import McRosError

@@ -123,6 +123,24 @@ def test_analyze_the_committed_recording_and_arrays():
     assert seg.stats["x_c"].frequency_hz == pytest.approx(2.0, rel=0.05)
 
 
+def test_theory_registry_analyses_params():
+    """Both theories through the registry, against the model modules they wrap: at Table 1
+    with N_c = 10 the paper's theory and the population model find a stable spiral (SS)."""
+    from mc_ros.core.model import analyse as paper_analyse
+
+    assert set(mc_ros.THEORIES) >= {"meanfield", "population"}
+    p = mc_ros.Params(N_c=10.0)
+    paper = mc_ros.get_theory("meanfield").analyse(p)
+    assert paper.theory == "meanfield" and paper.phase == paper_analyse(p).phase
+    population = mc_ros.THEORIES["population"].analyse(p)
+    assert population.theory == "population" and population.phase == "SS"
+    assert population.fixed_point is not None and population.fixed_point["traction"] < 0
+    assert set(paper.to_json()) >= {"phase", "eigenvalues", "fixed_point"}  # as mc_stability
+    assert population.to_json()["theory"] == "population"
+    with pytest.raises(mc_ros.McRosError, match="meanfield"):
+        mc_ros.get_theory("nope")
+
+
 @pytest.mark.parametrize("old", OLD_PATHS)
 def test_0_1_paths_are_gone(old):
     with pytest.raises(ImportError):
