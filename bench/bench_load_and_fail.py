@@ -190,7 +190,7 @@ def sawtooth(
     t = np.arange(1, n + 1) * DT
     load = np.zeros(n)
     slips, drops = [], []
-    L, k, next_t = 5e-12, 0, 0.0
+    L, k = 5e-12, 0
     rate = 20e-12
     while k < n:
         gap = 0.7 if regular else rng.gamma(4.0, 0.7 / 4.0)

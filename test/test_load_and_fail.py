@@ -27,7 +27,6 @@ from mc_ros.offline.session import record_session
 REPO = Path(__file__).resolve().parents[1]
 DT = 0.005
 ROLES = ("n_m", "n_c", "x_c", "y", "traction")
-POPULATION = "mc_ros.core.population"
 
 DEFAULT = load_params("stochastic_cycles")[0]
 

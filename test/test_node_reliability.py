@@ -36,7 +36,6 @@ from mc_ros.ros.parameters import model_entries  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
-FLOAT_MAX = sys.float_info.max
 WARN, ERROR = DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
 

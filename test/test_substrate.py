@@ -136,7 +136,7 @@ def _means(p: Params, seed: int, T: float = 150.0):
 def test_stiff_substrate_reproduces_the_rigid_results():
     """k_s = 1e3 N/m (~1e7 n_c kappa_c): the same seeds differ from the rigid kernel only by
     rounding, and the means agree within statistical error."""
-    rigid, s_r = _means(SLOW, 5)
+    rigid, _ = _means(SLOW, 5)
     stiff, s_s = _means(SLOW.replace(k_s=1e3, compliant_substrate=True), 5)
     for k in rigid:
         (m_r, se_r), (m_s, se_s) = rigid[k], stiff[k]

@@ -83,7 +83,6 @@ class McapStreamWriter:
         self.chunk_size = int(chunk_size)
         self._schemas: dict[int, bytes] = {}  # id -> record body
         self._channels: dict[int, bytes] = {}
-        self._pending_defs: list[bytes] = []  # schema/channel records for the next chunk
         self._chunk = bytearray()
         self._idx: dict[int, tuple[list[int], list[int]]] = {}
         self._chunk_t0: int | None = None

@@ -93,7 +93,6 @@ class Scan:
         self.profile = ""
         self.library = ""
         self.messages = 0
-        self.last_time: int | None = None
         self.skipped_bytes = 0  #: bytes of damaged records (chunks, ...) skipped
         self.bad_messages = 0  #: damaged message records skipped
         self.data_end: int | None = None  #: offset after the data-end record

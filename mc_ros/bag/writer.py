@@ -234,9 +234,6 @@ class BagWriter:
     def message_count(self) -> int:
         return self._message_count
 
-    def topic_counts(self) -> dict[str, int]:
-        return {t.name: t.count for t in self._topics.values()}
-
     # -- topics ---------------------------------------------------------------------------------
     def add_topic(
         self,

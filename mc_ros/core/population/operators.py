@@ -116,7 +116,6 @@ class Operators:
     kc: np.ndarray = None
     ym: np.ndarray = None  #: int y rho dy = ym . m
     xm: np.ndarray = None  #: int x q dx = xm . c
-    lost_step: np.ndarray = None
 
     def D(self, which, sign):
         store, g = (self.Dm, self.gm) if which == "m" else (self.Dc, self.gc)
