@@ -276,7 +276,6 @@ class Plan:
     skipped: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     recovery: Any = None
-    total_in_bag: int = 0
 
     @property
     def duration_ns(self) -> int:
@@ -398,7 +397,6 @@ def build_plan(
         skipped=skipped,
         warnings=warnings,
         recovery=bag.recovery,
-        total_in_bag=bag.message_count,
     )
 
 

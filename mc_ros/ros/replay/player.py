@@ -157,14 +157,6 @@ class Player(FailedPublishes):
             say(f"  {CLOCK_TOPIC}  publishing the recorded time at {self.args.clock:g} Hz")
 
     # -- waiting ------------------------------------------------------------------------------
-    def _sleep(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while not self.stop.requested:
-            left = end - time.monotonic()
-            if left <= 0:
-                return
-            time.sleep(min(left, 0.05))
-
     def _wait_for_subscribers(self, n: int) -> None:
         if n <= 0:
             return
