@@ -8,8 +8,12 @@ gives the algorithm. :func:`make_simulator` picks one by name.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from types import MappingProxyType
+from typing import Any
+
 from mc_ros.core.params import ParameterError, Params
-from mc_ros.sim.base import DEFAULT_SAMPLE_PERIOD, SAMPLE_FIELDS, Samples, Simulator
+from mc_ros.sim.base import DEFAULT_SAMPLE_PERIOD, SAMPLE_FIELDS, GridSimulator, Samples, Simulator
 from mc_ros.sim.meanfield import MeanFieldSimulator
 from mc_ros.sim.population import PopulationSimulator
 from mc_ros.sim.stochastic import DEFAULT_MAX_STEP, StochasticSimulator
@@ -27,12 +31,10 @@ __all__ = [
     "SAMPLE_FIELDS",
 ]
 
-#: The simulators by their ``model`` name.
-MODELS: dict[str, type[Simulator]] = {
-    "stochastic": StochasticSimulator,
-    "meanfield": MeanFieldSimulator,
-    "population": PopulationSimulator,
-}
+#: The simulators by their ``model`` name (read-only; each class's ``model`` is its key).
+MODELS: Mapping[str, type[GridSimulator]] = MappingProxyType(
+    {cls.model: cls for cls in (StochasticSimulator, MeanFieldSimulator, PopulationSimulator)}
+)
 
 
 def make_simulator(
@@ -40,13 +42,13 @@ def make_simulator(
     params: Params,
     seed: int = 0,
     sample_period: float = DEFAULT_SAMPLE_PERIOD,
-    **options,
+    **options: Any,
 ) -> Simulator:
-    """``StochasticSimulator``, ``MeanFieldSimulator`` or ``PopulationSimulator`` by name
-    ("stochastic"/"meanfield"/"population"); ``options`` are the chosen class's keyword
-    arguments."""
-    if model not in MODELS:
-        raise ParameterError(
-            f"model = {model!r}: expected 'stochastic', 'meanfield' or 'population'"
-        )
-    return MODELS[model](params, seed=seed, sample_period=sample_period, **options)
+    """The simulator of :data:`MODELS` registered as ``model`` ("stochastic", "meanfield",
+    "population"); ``options`` are the chosen class's keyword arguments."""
+    try:
+        cls = MODELS[model]
+    except KeyError:
+        known = ", ".join(repr(m) for m in MODELS)
+        raise ParameterError(f"model = {model!r}: expected one of {known}") from None
+    return cls(params, seed=seed, sample_period=sample_period, **options)

@@ -63,6 +63,7 @@ from __future__ import annotations
 import abc
 import math
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
@@ -78,6 +79,7 @@ __all__ = [
     "SAMPLE_FIELDS",
     "DEFAULT_SAMPLE_PERIOD",
     "check_params",
+    "check_seed",
     "check_positive",
     "check_duration",
     "check_sample_count",
@@ -371,16 +373,48 @@ class RegimeDetector:
         self.f_m, self.f_c, self.age = s["f_m"], s["f_c"], s["age"]
 
 
-class GridSimulator(Simulator):
-    """What both simulators share: the parameters, the seed, the sample-grid clock, the regime
-    detector and the budget counter (subclasses set them in ``__init__``/``reset``)."""
+def check_seed(seed: object) -> int:
+    """A simulator's seed: a non-negative integer (:class:`ParameterError` otherwise)."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ParameterError(f"seed = {seed!r} must be a non-negative integer")
+    return int(seed)
 
-    _params: Params
-    _seed: int
-    _sample_period: float
-    _clock: Clock
-    _regime: RegimeDetector
-    _budget_exceeded: int = 0
+
+class GridSimulator(Simulator):
+    """What every simulator shares, owned here: the parameters, the checked seed and sample
+    period, the sample-grid :class:`Clock`, the :class:`RegimeDetector` and the budget counter.
+
+    A subclass checks and stores its own options, then calls ``super().__init__``, which
+    checks the shared arguments and calls :meth:`reset`; :meth:`reset` sets a new seed if
+    given, calls the subclass's :meth:`_reset_model` (its model state at t = 0) and restarts
+    the clock and the regime detector. :meth:`_grid_state` / :meth:`_restore_grid_state` are
+    the shared part of the snapshots."""
+
+    #: whether N_m and N_c must be whole numbers (the simulator counts molecules)
+    integral_counts: ClassVar[bool] = False
+
+    def __init__(
+        self, params: Params, seed: int = 0, sample_period: float = DEFAULT_SAMPLE_PERIOD
+    ) -> None:
+        self._params = check_params(params)
+        self._seed = check_seed(seed)
+        self._sample_period = check_positive("sample_period", sample_period)
+        self._budget_exceeded = 0
+        self._clock = Clock(self._sample_period)
+        self._regime = RegimeDetector()
+        self.reset()
+
+    @abc.abstractmethod
+    def _reset_model(self) -> None:
+        """The model's own state at t = 0 with the current parameters and seed."""
+
+    def reset(self, seed: int | None = None) -> None:
+        """Initial state at t = 0 with the current parameters (new seed if given)."""
+        if seed is not None:
+            self._seed = check_seed(seed)
+        self._reset_model()
+        self._clock = Clock(self._sample_period)
+        self._regime = RegimeDetector()
 
     @property
     def params(self) -> Params:
@@ -415,6 +449,7 @@ class GridSimulator(Simulator):
             "sample_period": self._sample_period,
             "k": self._clock.k,
             "frac": self._clock.frac,
+            "left": self._clock.left,
             "regime": self._regime.state(),
         }
 

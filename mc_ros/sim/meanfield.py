@@ -17,9 +17,7 @@ from mc_ros.core.limits import MEANFIELD_EXP_CAP
 from mc_ros.core.params import ParameterError, Params
 from mc_ros.sim.base import (
     DEFAULT_SAMPLE_PERIOD,
-    Clock,
     GridSimulator,
-    RegimeDetector,
     Samples,
     check_duration,
     check_params,
@@ -85,11 +83,8 @@ class MeanFieldSimulator(DeadlineChunks, GridSimulator):
                 "state (x_c [m], y [m], n_m, n_c)"
             )
         self.initial = initial
-        self._sample_period = check_positive("sample_period", sample_period)
-        self._params = params
-        self._seed = int(seed)
         self._chunk: int | None = None  # samples per budgeted integration; None: no limit
-        self.reset()
+        super().__init__(params, seed=seed, sample_period=sample_period)
 
     @property
     def state_si(self) -> np.ndarray:
@@ -116,13 +111,9 @@ class MeanFieldSimulator(DeadlineChunks, GridSimulator):
         # no fixed point: every clutch bound and unloaded, motors free
         return np.array([0.0, 0.0, 0.0, p.N_c])
 
-    def reset(self, seed: int | None = None) -> None:
-        if seed is not None:
-            self._seed = int(seed)
+    def _reset_model(self) -> None:
         self._s = self._initial_state()
         self._x_ref = float(self._filament(self._s, self._params))
-        self._clock = Clock(self._sample_period)
-        self._regime = RegimeDetector()
 
     def set_params(self, params: Params) -> list[str]:
         check_params(params)

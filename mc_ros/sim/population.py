@@ -24,9 +24,7 @@ from mc_ros.core.population.grid import PopulationError
 from mc_ros.core.population.system import System, make_system, remap_masses
 from mc_ros.sim.base import (
     DEFAULT_SAMPLE_PERIOD,
-    Clock,
     GridSimulator,
-    RegimeDetector,
     Samples,
     check_duration,
     check_params,
@@ -59,11 +57,8 @@ class PopulationSimulator(DeadlineChunks, GridSimulator):
         if isinstance(initial, str) and initial not in ("free", "bound", "steady"):
             raise ParameterError(f"initial = {initial!r}: expected 'free', 'bound' or 'steady'")
         self.initial = initial
-        self._sample_period = check_positive("sample_period", sample_period)
-        self._params = params
-        self._seed = int(seed)
         self._chunk: int | None = None
-        self.reset()
+        super().__init__(params, seed=seed, sample_period=sample_period)
 
     # -- state -----------------------------------------------------------------------------
 
@@ -73,14 +68,10 @@ class PopulationSimulator(DeadlineChunks, GridSimulator):
         except PopulationError as exc:
             raise ParameterError(f"population model: {exc}") from None
 
-    def reset(self, seed: int | None = None) -> None:
-        if seed is not None:
-            self._seed = int(seed)
+    def _reset_model(self) -> None:
         self._sys = self._build(self._params)
         self._w = self._sys.initial_state(self.initial)
         self._X = 0.0  # filament position [m]
-        self._clock = Clock(self._sample_period)
-        self._regime = RegimeDetector()
 
     def set_params(self, params: Params) -> list[str]:
         check_params(params)

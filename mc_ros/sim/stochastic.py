@@ -16,9 +16,7 @@ from mc_ros.core.params import ParameterError, Params
 from mc_ros.sim import kernel as _k
 from mc_ros.sim.base import (
     DEFAULT_SAMPLE_PERIOD,
-    Clock,
     GridSimulator,
-    RegimeDetector,
     Samples,
     check_budget,
     check_duration,
@@ -72,6 +70,7 @@ class StochasticSimulator(GridSimulator):
     """The per-molecule stochastic model (see the module docstring for the interface)."""
 
     model = "stochastic"
+    integral_counts = True
 
     def __init__(
         self,
@@ -88,12 +87,9 @@ class StochasticSimulator(GridSimulator):
         if initial not in ("free", "bound"):
             raise ParameterError(f"initial = {initial!r}: expected 'free' or 'bound'")
         self.initial = initial
-        self._sample_period = check_positive("sample_period", sample_period)
         self._counts(params)
-        self._params = params
-        self._seed = self._check_seed(seed)
         self._stop_costs: deque[float] = deque(maxlen=9)  # see _STOP_COST_GUESS
-        self.reset()
+        super().__init__(params, seed=seed, sample_period=sample_period)
 
     # -- properties -------------------------------------------------------------------------
     @property
@@ -102,12 +98,6 @@ class StochasticSimulator(GridSimulator):
         return {name: int(self._ist[i]) for name, i in IST.items() if i >= IST_FIRST_COUNTER}
 
     # -- helpers ----------------------------------------------------------------------------
-    @staticmethod
-    def _check_seed(seed) -> int:
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise ParameterError(f"seed = {seed!r} must be a non-negative integer")
-        return int(seed)
-
     @staticmethod
     def _counts(p: Params) -> tuple[int, int]:
         return _check_count("N_m", p.N_m), _check_count("N_c", p.N_c)
@@ -125,18 +115,13 @@ class StochasticSimulator(GridSimulator):
         )
 
     # -- interface --------------------------------------------------------------------------
-    def reset(self, seed: int | None = None) -> None:
-        """Initial state at t = 0 with the current parameters (new seed if given)."""
-        if seed is not None:
-            self._seed = self._check_seed(seed)
+    def _reset_model(self) -> None:
         N_m, N_c = self._counts(self._params)
         self._rng = np.random.Generator(np.random.PCG64(self.seed))
         self._bm, self._ac, self._ist, self._fst = _k.new_state(
             N_m, N_c, clutches_bound=(self.initial == "bound")
         )
         self._par = _k.pack_params(self._params, self.max_step, self.clamped)
-        self._clock = Clock(self._sample_period)
-        self._regime = RegimeDetector()
         self._alloc_scratch()
 
     def set_params(self, params: Params) -> list[str]:
@@ -378,37 +363,24 @@ class StochasticSimulator(GridSimulator):
     def get_state(self) -> dict:
         """Complete snapshot (copies); :meth:`set_state` restores it exactly."""
         return {
-            "model": self.model,
-            "params": self._params.to_dict(),
-            "seed": self.seed,
-            "sample_period": self._sample_period,
+            **self._grid_state(),
             "max_step": self.max_step,
             "clamped": self.clamped,
             "initial": self.initial,
-            "k": self._clock.k,
-            "frac": self._clock.frac,
-            "left": self._clock.left,
             "bm": self._bm.copy(),
             "ac": self._ac.copy(),
             "ist": self._ist.copy(),
             "fst": self._fst.copy(),
             "rng": copy.deepcopy(self._rng.bit_generator.state),
-            "regime": self._regime.state(),
         }
 
     def set_state(self, state: dict) -> None:
         """Restore a snapshot from :meth:`get_state`."""
-        if state.get("model") != self.model:
-            raise ParameterError(f"state is for model {state.get('model')!r}, not {self.model!r}")
-        self._params = Params.from_mapping(state["params"])
+        self._restore_grid_state(state)
         self._counts(self._params)
-        self._seed = int(state["seed"])
-        self._sample_period = float(state["sample_period"])
         self.max_step = float(state["max_step"])
         self.clamped = bool(state["clamped"])
         self.initial = state["initial"]
-        self._clock = Clock(self._sample_period)
-        self._clock.move(int(state["k"]), float(state["frac"]), state.get("left"))
         self._bm = np.array(state["bm"], dtype=np.float64)
         self._ac = np.array(state["ac"], dtype=np.float64)
         self._ist = np.array(state["ist"], dtype=np.int64)
@@ -419,6 +391,4 @@ class StochasticSimulator(GridSimulator):
         self._rng = np.random.Generator(np.random.PCG64())
         self._rng.bit_generator.state = copy.deepcopy(state["rng"])
         self._par = _k.pack_params(self._params, self.max_step, self.clamped)
-        self._regime = RegimeDetector()
-        self._regime.restore(state["regime"])
         self._alloc_scratch()
