@@ -17,16 +17,20 @@ call it in-process; ``--help`` ends with ``SystemExit(0)`` as argparse does.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
+import signal
 import sys
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
 
 from mc_ros.util.errors import McRosError
 
 __all__ = [
     "console_main",
     "run_console",
+    "children_ignore_sigint",
     "error_line",
     "EXIT_USAGE",
     "EXIT_INTERRUPTED",
@@ -97,3 +101,21 @@ def console_main(prog: str, *, interrupted: str = "interrupted") -> Callable[[Ma
         return entry
 
     return wrap
+
+
+@contextlib.contextmanager
+def children_ignore_sigint() -> Iterator[None]:
+    """SIGINT ignored while worker processes are started in the block (they inherit it; a
+    Python child then raises no KeyboardInterrupt), the previous handler restored after.
+
+    Ctrl-C in a terminal reaches the whole process group: so only the tool's own process
+    reacts (one line) and ends its workers, which print no tracebacks. Nothing to do outside
+    the main thread, where signal handlers cannot be set."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)

@@ -18,6 +18,7 @@ from mc_ros.core.params import Params
 from mc_ros.core.population.grid import PopulationError
 from mc_ros.core.population.stability import pick_stable, stability
 from mc_ros.core.population.steady import steady_states
+from mc_ros.util.cli import children_ignore_sigint
 
 __all__ = ["analyse", "hopf_points_vu", "hopf_points_Nc", "phase_diagram", "THEORY"]
 
@@ -180,7 +181,8 @@ def _pool_map(jobs: list, processes: int, progress: Callable[[int], None] | None
     saved = {k: os.environ.get(k) for k in WORKER_ENV}
     os.environ.update(WORKER_ENV)
     try:
-        pool = mp.get_context("spawn").Pool(processes)
+        with children_ignore_sigint():  # Ctrl-C: this process ends the pool, quietly
+            pool = mp.get_context("spawn").Pool(processes)
     finally:
         for k, v in saved.items():
             if v is None:

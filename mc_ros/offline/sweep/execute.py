@@ -16,14 +16,13 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import signal
-import threading
 import traceback
 import uuid
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 
 from mc_ros.offline.sweep.run import PointSpec, Result, RunSpec, compute
+from mc_ros.util.cli import children_ignore_sigint
 from mc_ros.util.errors import McRosError
 
 __all__ = [
@@ -82,20 +81,6 @@ def run_in_process(
 
 
 @contextlib.contextmanager
-def _sigint_ignored() -> Iterator[None]:
-    """SIGINT ignored while child processes are started (they inherit it), then restored;
-    nothing to do outside the main thread, where signals cannot be set."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
-@contextlib.contextmanager
 def dask_client(
     scheduler: str | None, *, workers: int, dashboard_address: str | None, connect_timeout_s: float
 ) -> Iterator[object]:
@@ -110,7 +95,7 @@ def dask_client(
             try:
                 # Ctrl-C reaches the whole process group: the workers inherit SIGINT ignored,
                 # so only this process reacts (one line) and shuts the cluster down.
-                with _sigint_ignored():
+                with children_ignore_sigint():
                     cluster = LocalCluster(
                         n_workers=workers,
                         threads_per_worker=1,
