@@ -72,7 +72,7 @@ def float64_batch(values: Sequence[float] | np.ndarray) -> list[bytes]:
     return [buf[i : i + 12] for i in range(0, len(buf), 12)]
 
 
-def _wrench_struct(frame_id: str) -> struct.Struct:
+def _wrench_struct(frame_id: str) -> tuple[struct.Struct, bytes]:
     raw = frame_id.encode("utf-8")
     n = len(raw) + 1  # with the terminating NUL
     end = 12 + n  # payload offset after the string

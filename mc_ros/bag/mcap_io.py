@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import IO
 
 __all__ = ["McapStreamWriter", "MAGIC"]
@@ -70,6 +70,7 @@ class McapStreamWriter:
         self._out = stream
         self._pos = 0
         self._compression = compression
+        self._compress: Callable[[bytes], bytes] | None
         if compression == "zstd":
             import zstandard
 

@@ -189,7 +189,6 @@ class BagWriter:
         self._t_max: int | None = None
         self._closed = False
         self._error: str | None = None
-        self._stream = None
         if self.path.exists():
             raise RecordingError(f"cannot record to {str(self.path)!r}: it exists already")
         try:
@@ -346,7 +345,9 @@ class BagWriter:
     def bag_metadata(self) -> dict[str, Any]:
         """The rosbag2 ``BagMetadata`` of what was written so far (version 9 layout)."""
         start = self._t_min if self._t_min is not None else 0
-        duration = (self._t_max - self._t_min) if self._t_min is not None else 0
+        duration = (
+            self._t_max - self._t_min if self._t_min is not None and self._t_max is not None else 0
+        )
         rel = self.mcap_path.name
         topics = [
             {
@@ -387,7 +388,9 @@ class BagWriter:
         """``metadata.yaml`` text (the layout of :meth:`bag_metadata`), built from cached
         per-topic blocks: it is rewritten every flush, so it must be cheap."""
         start = self._t_min if self._t_min is not None else 0
-        duration = (self._t_max - self._t_min) if self._t_min is not None else 0
+        duration = (
+            self._t_max - self._t_min if self._t_min is not None and self._t_max is not None else 0
+        )
         rel = self.mcap_path.name
         parts = [
             "rosbag2_bagfile_information:\n",
