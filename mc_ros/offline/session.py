@@ -135,7 +135,7 @@ def record_session(
         frame_id=frame_id,
         settings=node_settings,
         simulated_time_s=float(simulator.t),
-        metadata={"writer": "mc_ros.session"},
+        metadata={"writer": "record_session"},
         compression=compression,
     )
     result = SessionResult(
