@@ -1,4 +1,4 @@
-"""mc_ros.offline.analysis on arrays: statistics, the classification rule, segmentation, JSON schema.
+"""offline/analysis on arrays: statistics, the classification rule, segmentation, JSON schema.
 
 No recordings here (test_analyze.py reads real files); everything runs on numpy arrays through
 the notebook API (recording_from_arrays / analyze / signal_stats).
