@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -356,7 +356,7 @@ def read_bag(
     )
 
 
-def stamp_origin_ns(mc_ros: dict[str, Any]) -> tuple[int | None, str]:
+def stamp_origin_ns(mc_ros: Mapping[str, Any]) -> tuple[int | None, str]:
     """(``stamp_origin_ns`` of the ``mc_ros`` record [ns], "") when it is a time stamp (an
     integer in [0, 2**63), what an MCAP log time can be), else (None, why it is ignored; ""
     when there is none)."""

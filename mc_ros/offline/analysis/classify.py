@@ -196,9 +196,11 @@ def _runaway(
 
 def _steady(x: SignalStats, rule: Rule, ev: dict[str, Any]) -> ObservedClass | None:
     """Step 2, steady: the standard deviation of x_c is a tiny fraction of its mean."""
-    rel = x.std / abs(x.mean) if x.mean else (0.0 if x.std == 0 else math.inf)
+    std, mean = x.std, x.mean
+    assert std is not None and mean is not None  # classify_signals: x.std set, so is x.mean
+    rel = std / abs(mean) if mean else (0.0 if std == 0 else math.inf)
     ev["relative_std"] = rel if math.isfinite(rel) else None
-    if x.std <= rule.steady_rel_std * abs(x.mean) or x.std == 0.0:
+    if std <= rule.steady_rel_std * abs(mean) or std == 0.0:
         ev["reason"] = f"std of x_c is {rel:.1e} of its mean (<= {rule.steady_rel_std:g})"
         return ObservedClass.STEADY
     return None

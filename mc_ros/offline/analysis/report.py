@@ -152,6 +152,8 @@ def _traction(seg: Segment, out: Path, plt) -> str | None:
     fig, ax = plt.subplots(figsize=(10, 3.2))
     ax.plot(*_decimate(t[m], v[m]), lw=0.7, color="k", label="traction")
     if sl is not None and sl.count:
+        peak, drop = sl.mean_peak, sl.mean_drop
+        assert peak is not None and drop is not None  # set when there are slips
         k = sl.times >= t[m][0]
         i = np.clip(np.searchsorted(t, sl.times[k]) - 1, 0, t.size - 1)
         ax.plot(
@@ -164,7 +166,7 @@ def _traction(seg: Segment, out: Path, plt) -> str | None:
         )
         ax.set_title(
             f"segment {seg.index}: traction, load-and-fail slips marked (mean peak "
-            f"{sl.mean_peak * 1e12:.3g} pN, mean drop {sl.mean_drop * 1e12:.3g} pN)",
+            f"{peak * 1e12:.3g} pN, mean drop {drop * 1e12:.3g} pN)",
             fontsize=9,
         )
     else:

@@ -161,13 +161,14 @@ def welch_psd(x: np.ndarray, fs: float, pad: int = 4) -> tuple[np.ndarray, np.nd
     win = np.hanning(nper + 1)[:-1] if nper > 1 else np.ones(1)  # periodic Hann (scipy's)
     nfft = pad * min(nper, 8192)  # long segments: bins fine enough, pad less
     nfft = max(nfft, nper)
-    acc = None
+    acc: np.ndarray | None = None
     for i0 in range(0, nseg, 64):  # blocks of segments: bounded memory
         idx = np.arange(i0, min(nseg, i0 + 64)) * step
         seg = np.lib.stride_tricks.sliding_window_view(x, nper)[idx]
         seg = (seg - seg.mean(axis=1, keepdims=True)) * win
         p = np.sum(np.abs(np.fft.rfft(seg, nfft, axis=1)) ** 2, axis=0)
         acc = p if acc is None else acc + p
+    assert acc is not None  # nseg >= 1
     P = acc / (nseg * fs * np.sum(win**2))
     if nfft % 2 == 0:
         P[1:-1] *= 2
