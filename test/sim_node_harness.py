@@ -51,7 +51,9 @@ class ChildProcess:
         self._reader.start()
 
     def _read(self) -> None:
-        for line in self.proc.stdout:
+        stdout = self.proc.stdout
+        assert stdout is not None  # stdout=PIPE
+        for line in stdout:
             with self._cond:
                 self.lines.append(line.rstrip("\n"))
                 self._cond.notify_all()

@@ -98,7 +98,9 @@ def _rewritten(
         for t, td in src.topics.items():
             definition = schema_text.get(t, td.schema_text)
             w.add_topic(t, td.msgtype, definition=definition)
-            datas = list(src[swap.get(t, t)].raw)
+            raw = src[swap.get(t, t)].raw
+            assert raw is not None  # keep_raw=True
+            datas = list(raw)
             n = min(len(datas), len(td))
             w.write_many(t, datas[:n], td.log_time_ns[:n].tolist())
     return root / name

@@ -134,7 +134,8 @@ def run_value(live: InProcessNode, name: str, value) -> dict[str, str]:
     return seen
 
 
-HYPOTHESIS = dict(
+#: the settings every hypothesis test here starts from (each sets its max_examples)
+HYPOTHESIS = settings(
     deadline=None,
     derandomize=True,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
@@ -150,7 +151,7 @@ def test_stochastic_runs_the_ends_of_every_range(stochastic, name):
 
 
 @pytest.mark.parametrize("name", list(PARAM_SPECS))
-@settings(max_examples=6, **HYPOTHESIS)
+@settings(HYPOTHESIS, max_examples=6)
 @given(data=st.data())
 def test_stochastic_runs_every_accepted_value(stochastic, name, data):
     value = data.draw(accepted(name), label=name)
@@ -159,7 +160,7 @@ def test_stochastic_runs_every_accepted_value(stochastic, name, data):
 
 
 @pytest.mark.parametrize("name", list(PARAM_SPECS))
-@settings(max_examples=4, **HYPOTHESIS)
+@settings(HYPOTHESIS, max_examples=4)
 @given(data=st.data())
 def test_meanfield_survives_every_accepted_value(meanfield, name, data):
     """The mean-field ODE cannot integrate every float64 extreme (solve_ivp refuses inf/NaN):
@@ -174,7 +175,7 @@ def test_meanfield_survives_every_accepted_value(meanfield, name, data):
     meanfield.spin_until(lambda: int(meanfield.values()["samples"]) > k0, 20, "the stream")
 
 
-@settings(max_examples=5, **HYPOTHESIS)
+@settings(HYPOTHESIS, max_examples=5)
 @given(factor=st.floats(0.001, 1000.0))
 def test_every_accepted_real_time_factor_runs(stochastic, factor):
     r = stochastic.set("real_time_factor", factor)
@@ -188,7 +189,7 @@ def test_every_accepted_real_time_factor_runs(stochastic, factor):
     assert stochastic.set("real_time_factor", 1.0).successful
 
 
-@settings(max_examples=8, **HYPOTHESIS)
+@settings(HYPOTHESIS, max_examples=8)
 @given(
     seed=st.integers(0, 2**32 - 1),
     frame_id=st.text(st.characters(blacklist_categories=("Cc", "Cs")), max_size=40),
@@ -203,7 +204,7 @@ def test_every_accepted_seed_and_frame_id_runs(stochastic, seed, frame_id):
     assert stochastic.node.get_parameter("frame_id").value == frame_id
 
 
-@settings(max_examples=3, **HYPOTHESIS)
+@settings(HYPOTHESIS, max_examples=3)
 @given(
     publish_rate=st.one_of(st.sampled_from([1.0, 10000.0]), st.floats(1.0, 10000.0)),
     tick_rate=st.one_of(st.sampled_from([1.0, 100.0]), st.floats(1.0, 100.0)),

@@ -103,7 +103,7 @@ def _subscriber(argv: list[str]) -> int:
     return 0
 
 
-def _refused(argv: list[str]) -> int:
+def _refused(argv: list[str]) -> int | None:
     """mc_replay ARGV with the plan's payload check off, so that a channel whose payloads the
     middleware refuses reaches the player; prints the CPU time used at the end."""
     import resource
