@@ -3,8 +3,7 @@ the paper's (the population theory, the stochastic ensemble).
 
 The rates of docs/analysis.md are measured by bench/bench_load_and_fail.py over many seeds;
 these tests check the same things on a few. The population theory's keys are checked against
-the real module (mc_ros.core.population); while it is not installed those tests are skipped
-and the absent-theory behaviour is checked instead.
+the real theory (the registry's ``population``, mc_ros.core.population).
 """
 
 import json

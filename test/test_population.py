@@ -151,8 +151,6 @@ def test_bad_input_is_NFP_not_traceback():
 
 
 def test_compliant_substrate_is_said_not_ignored():
-    if "compliant_substrate" not in Params().to_dict():
-        pytest.skip("Params has no compliant_substrate yet (issue 11)")
     a = P.analyse(table1(compliant_substrate=True))
     assert "compliant_substrate" in a.get("note", "") and a["phase"] == Phase.SS
 

@@ -23,14 +23,7 @@ from mc_ros.core.params import ParameterError, Params
 from mc_ros.offline import mc_simulate as simulate
 from mc_ros.offline.sweep import mc_sweep
 from mc_ros.offline.sweep.grid import Grid, derive_seed, parse_axis
-from mc_ros.offline.sweep.run import (
-    PHASE_CODES,
-    PointSpec,
-    RunSpec,
-    population_module,
-    simulate_arrays,
-    summarise,
-)
+from mc_ros.offline.sweep.run import PHASE_CODES, PointSpec, RunSpec, simulate_arrays, summarise
 from mc_ros.offline.sweep.store import POINT_VARIABLES, RUN_VARIABLES
 
 REPO = Path(__file__).resolve().parent.parent
@@ -395,13 +388,7 @@ def test_keep_series_and_point_predictions(tmp_path):
     np.testing.assert_array_equal(ds.traction_series.values[0, 0, 1], arrays["traction"])
     np.testing.assert_array_equal(ds.time.values, arrays["t"])
     # predictions with the mean-field ODE (no --no-limit-cycle): as PointSpec computes them
-    want = (
-        PointSpec(
-            index=(0, 0), parameters=spec.parameters, population=population_module() is not None
-        )
-        .compute()
-        .values
-    )
+    want = PointSpec(index=(0, 0), parameters=spec.parameters).compute().values
     for name, value in want.items():
         np.testing.assert_array_equal(ds[name].values[0, 0], value, err_msg=name)
 

@@ -96,6 +96,8 @@ _COMMON = (
 )
 #: members emitted only when set
 _OPTIONAL = frozenset({"error", "note"})
+#: the phase names in code order (0 S, 1 SS, 2 US, 3 U, 4 NFP)
+PHASE_ORDER: tuple[str, ...] = tuple(str(ph) for ph in Phase)
 
 
 @dataclass(frozen=True)
@@ -185,7 +187,7 @@ class PhaseGrid:
     frequency_hz: np.ndarray
     leading_real: np.ndarray | None = None
 
-    def codes(self, names: tuple[str, ...] = tuple(str(p) for p in Phase)) -> np.ndarray:
+    def codes(self, names: tuple[str, ...] = PHASE_ORDER) -> np.ndarray:
         """The phase as integer codes: the index in ``names`` (default S SS US U NFP; names
         not in ``names`` get ``len(names) - 1``)."""
         index = {n: i for i, n in enumerate(names)}

@@ -1,11 +1,11 @@
 """The population theory's prediction of a segment (``predicted_population``,
 ``agrees_population``, ``agreement_population``; docs/analysis.md).
 
-The theory is :mod:`mc_ros.core.population` (the large-N limit of the stochastic kernel:
-densities of motors and clutches over extension), imported lazily: while it is not installed,
-``predicted_population`` is null and the agreement says the theory is not available.
+The theory is the registry's ``population`` (:func:`mc_ros.core.theory.get_theory`; the
+large-N limit of the stochastic kernel: densities of motors and clutches over extension).
 ``predicted_population`` is exactly what ``mc_stability --theory population --json`` prints
-(``mc_ros.core.population.analyse(p)``), cached per parameter set.
+(the theory's result, :meth:`~mc_ros.core.theory.TheoryResult.to_json`), cached per parameter
+set; it is null, with the reason, where the theory fails at the parameters.
 
 Agreement: the observed class must be one the phase allows (at a stable steady state the
 finite-N system fluctuates about it and may load and fail, noise-driven), and at a stable
@@ -19,16 +19,15 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import importlib
 import math
 import os
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from mc_ros.core.labels import ObservedClass, Phase
 from mc_ros.core.params import Params
+from mc_ros.core.theory import get_theory
 
 __all__ = [
     "MODULE",
@@ -42,7 +41,8 @@ __all__ = [
     "cache_dir",
 ]
 
-#: where the population theory lives
+#: the registry name of the population theory, and the package its grids are keyed by
+THEORY = "population"
 MODULE = "mc_ros.core.population"
 #: The population theory's deviation from the stochastic kernel at s = 1 (N_m = 100, the
 #: node's scale), relative, per quantity: the largest |deviation| + 2 standard errors of
@@ -54,39 +54,26 @@ MODULE = "mc_ros.core.population"
 S1_DEVIATION = {"traction": 0.20, "n_m": 0.08, "n_c": 0.09}
 #: standard errors of the observed mean allowed on top of S1_DEVIATION
 SE_FACTOR = 3.0
-_MISSING = f"the population theory is not available ({MODULE} is not installed)"
-
-
-def _module():
-    """The population theory's module, or None."""
-    try:
-        return importlib.import_module(MODULE)
-    except ModuleNotFoundError as exc:
-        if exc.name and MODULE.startswith(exc.name):
-            return None
-        raise
 
 
 def available() -> tuple[bool, str]:
-    """(installed, why not)."""
-    return (True, "") if _module() is not None else (False, _MISSING)
+    """(available, why not): the population theory is part of the package, always
+    (True, ""); the ``available`` member of mc_analyze's JSON."""
+    return True, ""
 
 
 @functools.lru_cache(maxsize=256)
 def _cached(key: tuple) -> dict:
-    mod = _module()
     p = Params.from_mapping(dict(key), ignore=())
     try:
-        return {"ok": mod.analyse(p)}
+        return {"ok": get_theory(THEORY).analyse(p).to_json()}
     except Exception as exc:  # noqa: BLE001 - reported, the other theories go on
         return {"error": f"{type(exc).__name__}: {exc}"}
 
 
 def predict_population(p: Params) -> tuple[dict | None, str | None]:
     """(``predicted_population``, problem): the theory's document for ``p`` (cached), or None
-    with the reason (not installed, or the theory failed at these parameters)."""
-    if _module() is None:
-        return None, _MISSING
+    with the reason (the theory failed at these parameters)."""
     from mc_ros.offline.analysis.prediction import params_key
 
     res = _cached(params_key(p))
@@ -231,26 +218,14 @@ def _note(seg, pred: dict, cls_ok: bool, means: dict) -> str:
     return "; ".join(parts)
 
 
-def population_phase_grid(p: Params, N_c: np.ndarray, v_u: np.ndarray) -> np.ndarray | None:
+def population_phase_grid(p: Params, N_c: np.ndarray, v_u: np.ndarray) -> np.ndarray:
     """The population theory's phase codes (0 S, 1 SS, 2 US, 3 U, 4 NFP; rows along ``N_c``)
-    on a grid, if the theory provides a grid function (``phase_diagram`` or ``phase_grid``);
-    None otherwise -- the report's hook for drawing its boundaries."""
-    mod = _module()
-    fun = getattr(mod, "phase_diagram", None) or getattr(mod, "phase_grid", None)
-    if fun is None:
-        return None
-    res: Any = fun(p, np.asarray(N_c, float), np.asarray(v_u, float))
-    phase = (
-        res.get("phase") if isinstance(res, dict) else (res[0] if isinstance(res, tuple) else res)
+    on a grid (:meth:`~mc_ros.core.theory.Theory.phase_grid`, two worker processes) -- the
+    report's hook for drawing its boundaries."""
+    grid = get_theory(THEORY).phase_grid(
+        p, {"N_c": np.asarray(N_c, float), "v_u": np.asarray(v_u, float)}, processes=2
     )
-    phase = np.asarray(phase)
-    if phase.dtype.kind in ("U", "S", "O"):
-        codes = {"S": 0, "SS": 1, "US": 2, "U": 3, "NFP": 4}
-        phase = np.vectorize(lambda s: codes.get(str(s), 4))(phase)
-    phase = phase.astype(float)
-    if phase.shape == (len(v_u), len(N_c)) and len(v_u) != len(N_c):
-        phase = phase.T
-    return phase if phase.shape == (len(N_c), len(v_u)) else None
+    return grid.codes().astype(float)
 
 
 def cache_dir() -> Path:
@@ -270,12 +245,9 @@ def population_phase_grid_cached(
 ) -> tuple[np.ndarray | None, str]:
     """(:func:`population_phase_grid`, why not): cached in memory and on disk
     (:func:`cache_dir`, keyed by the parameters, the grid and the theory's source)."""
-    mod = _module()
-    if mod is None:
-        return None, _MISSING
-    if not (hasattr(mod, "phase_diagram") or hasattr(mod, "phase_grid")):
-        return None, f"{MODULE} provides no phase_diagram / phase_grid"
-    src = Path(getattr(mod, "__file__", "") or "")
+    from mc_ros.core import population as package
+
+    src = Path(package.__file__ or "")
     stamp = src.stat().st_mtime_ns if src.is_file() else 0
     key = hashlib.sha1(
         repr(
@@ -297,8 +269,6 @@ def population_phase_grid_cached(
             codes = population_phase_grid(p, N_c, v_u)
         except Exception as exc:  # noqa: BLE001 - a figure without the overlay
             return None, f"the population theory's grid failed: {type(exc).__name__}: {exc}"
-        if codes is None:
-            return None, f"{MODULE}'s phase grid has an unexpected form"
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             np.save(path, codes)

@@ -1,8 +1,9 @@
 """The mean-field prediction of a segment's parameters, and its caches (docs/analysis.md).
 
 :func:`predict` gives the ``predicted`` object of ``mc_analyze --json``: the linear analysis
-(:func:`mc_ros.core.model.analyse`, milliseconds) and, for US/U points, the fate of the
-mean-field ODE (:func:`mc_ros.core.dynamics.classify`, about a second).
+(the registry's mean-field theory, :func:`mc_ros.core.theory.get_theory`, milliseconds) and,
+for US/U points, the fate of the mean-field ODE (:func:`mc_ros.core.dynamics.classify`, about
+a second).
 :func:`mean_field_reference` is the mean-field trajectory the report draws beside a recording.
 Each is cached per parameter set (:func:`params_key`);
 :func:`limit_cycles_in_background` fills the ODE cache while the statistics are computed.
@@ -20,6 +21,7 @@ import numpy as np
 
 from mc_ros.core.labels import Phase, TrajectoryKind
 from mc_ros.core.params import Params
+from mc_ros.core.theory import get_theory
 from mc_ros.offline.analysis.classify import expected_classes
 
 __all__ = ["predict", "params_key", "limit_cycles_in_background", "mean_field_reference"]
@@ -32,20 +34,20 @@ def params_key(p: Params) -> tuple:
 
 @functools.lru_cache(maxsize=256)
 def _linear_cached(key: tuple) -> dict:
-    """The linear part of the prediction (milliseconds)."""
-    from mc_ros.core import model
-
+    """The linear part of the prediction (milliseconds): the mean-field theory's result and
+    its Hopf points along v_u."""
+    theory = get_theory("meanfield")
     p = Params.from_mapping(dict(key), ignore=())
-    res = model.analyse(p)
+    res = theory.analyse(p)
     try:
-        hopf = model.boundaries(p, v_u_max=max(15 * p.v0, 2 * p.v_u))["hopf_v_u"]
+        hopf = theory.boundaries(p, v_u_max=max(15 * p.v0, 2 * p.v_u))["boundaries"]["hopf_v_u"]
     except Exception:  # noqa: BLE001 - boundaries are extra information
         hopf = []
     dist = None
     if hopf:
         nearest = min(hopf, key=lambda h: abs(p.v_u - h))
         dist = float(p.v_u - nearest)
-    re = [e[0] for e in res.eigenvalues_per_s]
+    re = [e[0] for e in res.eigenvalues]
     slow = min((abs(r) for r in re if abs(r) > 1e-9), default=None)
     mf = {Phase.S: TrajectoryKind.STEADY, Phase.SS: TrajectoryKind.DECAYING_OSCILLATION}.get(
         res.phase
@@ -55,10 +57,10 @@ def _linear_cached(key: tuple) -> dict:
         "hopf_distance_v_u": dist,
         "oscillation_frequency_hz": res.oscillation_frequency_hz,
         "limit_cycle": None,
-        "fixed_point_exists": bool(res.fixed_point_exists),
+        "fixed_point_exists": res.fixed_point is not None,
         "fixed_point": res.fixed_point,
         "hopf_v_u": [float(h) for h in hopf],
-        "hopf_frequency_hz": res.hopf_frequency_hz,
+        "hopf_frequency_hz": res.details["hopf_frequency_hz"],
         "slowest_rate_per_s": slow,
         "mean_field_class": mf,
     }

@@ -39,7 +39,7 @@ from mc_ros.offline.sweep.execute import (
     run_on_dask,
 )
 from mc_ros.offline.sweep.grid import Grid, derive_seed
-from mc_ros.offline.sweep.run import PointSpec, RunSpec, population_module
+from mc_ros.offline.sweep.run import SWEEP_MODELS, PointSpec, RunSpec
 from mc_ros.offline.sweep.store import STORE_FORMAT, SweepStore
 from mc_ros.util.cli import console_main
 from mc_ros.util.cli_types import OneLineParser, add_parameter_options, count, positive
@@ -48,7 +48,7 @@ from mc_ros.util.progress import Progress
 
 __all__ = ["main", "build_parser", "SweepError", "Sweep", "plan"]
 
-MODELS = ("stochastic", "meanfield", "population")
+MODELS = tuple(SWEEP_MODELS)
 
 
 class SweepError(McRosError):
@@ -191,7 +191,7 @@ class Sweep:
         self.transient = transient
         self.n_time = (
             int(np.floor(args.duration / sample_period + 1e-9))
-            if args.keep_series and model != "population"
+            if args.keep_series and SWEEP_MODELS[model].simulated
             else 0
         )
 
@@ -241,7 +241,7 @@ class Sweep:
             keep_series=bool(self.n_time),
         )
 
-    def point_spec(self, index: tuple[int, ...], population: bool) -> PointSpec:
+    def point_spec(self, index: tuple[int, ...], population: bool = True) -> PointSpec:
         point = {a.name: a.values[i] for a, i in zip(self.grid.axes, index)}
         return PointSpec(
             index=index,
@@ -288,14 +288,10 @@ def plan(args) -> Sweep:
         law=args.law,
     )
     model, seed, sp, options = rs.model, rs.seed, rs.sample_period, rs.options
-    if model == "population" and population_module() is None:
-        raise SweepError(
-            "--model population: the population model is not available yet "
-            "(mc_ros.core.population with analyse(p), issue 14)"
-        )
-    if args.duration < 2 * sp and model != "population":
+    how = SWEEP_MODELS[model]
+    if args.duration < 2 * sp and how.simulated:
         raise SweepError(f"--duration {args.duration:g} s: fewer than 2 samples of {sp:g} s")
-    grid.check(base, integral_counts=model == "stochastic")
+    grid.check(base, integral_counts=how.integral_counts)
     if args.workers is not None and args.workers < 1:
         raise SweepError("--workers must be >= 1")
     if args.scheduler not in (None, "none") and "://" not in args.scheduler:
@@ -374,8 +370,7 @@ def _cores() -> int:
 
 def _run(sweep: Sweep, store: SweepStore, client, where: str, log) -> dict:
     seeds = sweep.seeds()
-    population = population_module() is not None
-    points = [sweep.point_spec(ix, population) for ix in store.missing_points()]
+    points = [sweep.point_spec(ix) for ix in store.missing_points()]
     runs = [sweep.run_spec(ix, seeds) for ix in store.missing_runs()]
     total_runs = sweep.grid.size * sweep.args.seeds
     print(

@@ -48,11 +48,12 @@ def majority_class(codes: np.ndarray) -> np.ndarray:
 
 
 def paper_phases(base: Params, names: tuple[str, str], y: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """The paper's phase codes (index in PHASE_CODES: S SS US U NFP) on the grid y x x."""
-    from mc_ros.core.model import phase_grid
+    """The paper's phase codes (index in PHASE_CODES: S SS US U NFP) on the grid y x x
+    (the mean-field theory's :meth:`~mc_ros.core.theory.Theory.phase_grid`)."""
+    from mc_ros.core.theory import get_theory
 
-    code, info = phase_grid(base, **{names[0]: y, names[1]: x})
-    return np.where(info["fixed_point_exists"], code, PHASE_CODES.index("NFP"))
+    grid = get_theory("meanfield").phase_grid(base, {names[0]: y, names[1]: x})
+    return grid.codes(PHASE_CODES)
 
 
 def _edges(v: np.ndarray, log: bool) -> np.ndarray:

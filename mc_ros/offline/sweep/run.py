@@ -15,18 +15,19 @@ Tasks return small :class:`Result` summaries; the time series is dropped in the 
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
 import math
 import time
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
 from mc_ros.core.labels import ObservedClass, Phase, TrajectoryKind
 from mc_ros.core.params import Params
+from mc_ros.core.theory import Theory, get_theory
 from mc_ros.offline.analysis import (
     Rule,
     analyze,
@@ -35,7 +36,7 @@ from mc_ros.offline.analysis import (
     transient_duration,
 )
 from mc_ros.offline.schedule import run_schedule
-from mc_ros.sim import make_simulator
+from mc_ros.sim import MODELS, make_simulator
 
 __all__ = [
     "RunSpec",
@@ -44,7 +45,8 @@ __all__ = [
     "compute",
     "simulate_arrays",
     "summarise",
-    "population_module",
+    "SweepModel",
+    "SWEEP_MODELS",
     "CLASS_CODES",
     "PHASE_CODES",
     "TRAJECTORY_CODES",
@@ -59,7 +61,6 @@ TRAJECTORY_CODES: tuple[str, ...] = tuple(str(k) for k in TrajectoryKind)
 #: the signals analysed (mc_analyze's roles) and the ones kept with ``--keep-series``
 ANALYSED_ROLES = ("n_m", "n_c", "x_c", "y", "traction")
 SERIES_ROLES = ("n_m", "n_c", "x_c", "traction")
-POPULATION_MODULE = "mc_ros.core.population"
 
 
 def code_of(name: Any, names: tuple[str, ...]) -> int:
@@ -67,15 +68,37 @@ def code_of(name: Any, names: tuple[str, ...]) -> int:
     return names.index(str(name)) if name is not None and str(name) in names else -1
 
 
-def population_module():
-    """The population model's module (issue 14) if it exists with ``analyse(p) -> dict``."""
-    try:
-        if importlib.util.find_spec(POPULATION_MODULE) is None:
-            return None
-        mod = importlib.import_module(POPULATION_MODULE)
-    except ImportError:
-        return None
-    return mod if callable(getattr(mod, "analyse", None)) else None
+@dataclass(frozen=True)
+class SweepModel:
+    """How a sweep computes a run of one ``--model``: with the simulator of that name
+    (:data:`mc_ros.sim.MODELS`, samples analysed as mc_analyze does) or, when ``theory`` is
+    set, as that theory's steady state (deterministic: one value per point, no series)."""
+
+    name: str
+    theory: str | None = None
+
+    @property
+    def simulated(self) -> bool:
+        """Whether a run simulates (and has samples and a duration)."""
+        return self.theory is None
+
+    @property
+    def integral_counts(self) -> bool:
+        """Whether N_m and N_c must be whole numbers (the simulator counts molecules)."""
+        return self.simulated and MODELS[self.name].integral_counts
+
+
+#: the sweep's ``--model`` choices by name
+SWEEP_MODELS: Mapping[str, SweepModel] = MappingProxyType(
+    {
+        m.name: m
+        for m in (
+            SweepModel("stochastic"),
+            SweepModel("meanfield"),
+            SweepModel("population", theory="population"),
+        )
+    }
+)
 
 
 @dataclass(frozen=True)
@@ -138,8 +161,9 @@ class RunSpec:
 
     def compute(self) -> Result:
         t0, c0 = time.perf_counter(), time.process_time()
-        if self.model == "population":
-            values, series = _population_run(self.params), None
+        theory = SWEEP_MODELS[self.model].theory
+        if theory is not None:
+            values, series = _theory_run(get_theory(theory), self.params), None
         else:
             arrays = simulate_arrays(self)
             values = summarise(arrays, self)
@@ -216,13 +240,10 @@ def summarise(arrays: dict[str, np.ndarray], spec: RunSpec) -> dict[str, float]:
     return out
 
 
-def _population_run(p: Params) -> dict[str, float]:
-    """The population model's steady state as a "run" (deterministic; no analysis)."""
-    mod = population_module()
-    if mod is None:
-        raise RuntimeError("the population model (mc_ros.core.population) is not available")
-    res = mod.analyse(p)
-    fp = res.get("fixed_point") or {}
+def _theory_run(theory: Theory, p: Params) -> dict[str, float]:
+    """A theory's steady state as a "run" (deterministic; no analysis)."""
+    res = theory.analyse(p)
+    fp = res.fixed_point or {}
     nan = math.nan
     return {
         "n_m_mean": _num(fp.get("n_m")),
@@ -232,7 +253,7 @@ def _population_run(p: Params) -> dict[str, float]:
         "traction_mean": _num(fp.get("traction")),
         "traction_cv": nan,
         "x_c_mean": _num(fp.get("x_c")),
-        "frequency_hz": _num(res.get("oscillation_frequency_hz")),
+        "frequency_hz": _num(res.oscillation_frequency_hz),
         "prominence": nan,
         "observed_class": -1,
         "slip_frequency_hz": nan,
@@ -243,12 +264,13 @@ def _population_run(p: Params) -> dict[str, float]:
 
 @dataclass(frozen=True)
 class PointSpec:
-    """The theory predictions at one grid point (paper mean-field; population if present)."""
+    """The theory predictions at one grid point (the paper's mean field; the population model
+    unless ``population`` is False)."""
 
     index: tuple[int, ...]
     parameters: dict[str, float]
     limit_cycle: bool = True  #: integrate the mean-field ODE at US/U points (~1 s each)
-    population: bool = False
+    population: bool = True
 
     def compute(self) -> Result:
         t0 = time.perf_counter()
@@ -266,13 +288,11 @@ class PointSpec:
             "population_frequency_hz": math.nan,
         }
         if self.population:
-            mod = population_module()
-            if mod is not None:
-                res = mod.analyse(p)
-                values["population_phase"] = code_of(res.get("phase"), PHASE_CODES)
-                values["population_frequency_hz"] = _significant(
-                    _num(res.get("oscillation_frequency_hz")), POPULATION_DIGITS
-                )
+            res = get_theory("population").analyse(p)
+            values["population_phase"] = code_of(res.phase, PHASE_CODES)
+            values["population_frequency_hz"] = _significant(
+                _num(res.oscillation_frequency_hz), POPULATION_DIGITS
+            )
         return Result("point", self.index, values, None, time.perf_counter() - t0)
 
 
