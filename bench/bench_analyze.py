@@ -31,6 +31,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -62,10 +63,7 @@ def build(path: Path, seconds: float) -> Path:
             ph = 2 * np.pi * 7.04 * t
             n = k.size
 
-            class S:  # a Samples-like batch
-                pass
-
-            s = S()
+            s = SimpleNamespace()  # a Samples-like batch
             s.k = k
             s.x_c = -6.4e-8 + osc * 1.4e-8 * np.sin(ph) + 3e-9 * rng.normal(size=n)
             s.y = 1.65e-8 + osc * 7e-9 * np.sin(ph + 1.0) + 1e-9 * rng.normal(size=n)
@@ -90,10 +88,7 @@ def build(path: Path, seconds: float) -> Path:
 
 
 def _slice(s, a, b):
-    class S:
-        pass
-
-    o = S()
+    o = SimpleNamespace()
     for name in ("k", "x_c", "y", "n_m", "n_c", "traction", "substrate_displacement"):
         setattr(o, name, getattr(s, name)[a:b])
     return o
@@ -171,10 +166,11 @@ def main() -> int:
             x = s.stats["x_c"]
             print(
                 f"  segment {s.index} {s.start:.1f}-{s.end:.1f} s: {s.observed_class}, "
-                f"f = {x.frequency_hz:.4g} Hz, predicted {s.predicted['phase']}, "
+                f"f = {x.frequency_hz:.4g} Hz, predicted {(s.predicted or {}).get('phase')}, "
                 f"agrees {s.agrees}"
             )
         ref, load = min(t_ref), min(t_load)
+        assert t_cold is not None  # the first repeat is the cold one
         warm = min(t_an) if t_an else t_cold
         extra = ""
         if not args.no_ensemble:

@@ -33,6 +33,7 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -48,7 +49,9 @@ ROLES = ("n_m", "n_c", "x_c", "y", "traction")
 LF = "load_and_fail"
 
 
-def kernel_segment(p: Params, seed: int, seconds: float):
+def kernel_segment(
+    p: Params, seed: int, seconds: float
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """(t, {role: values}) of a stochastic-kernel session from sim_node's free start."""
     from mc_ros.sim import StochasticSimulator
 
@@ -60,7 +63,7 @@ def analyse(
     t,
     sig,
     p: Params,
-    model: str = "stochastic",
+    model: str | None = "stochastic",
     rule: Rule | None = None,
     seed: int | None = None,
     **kw,
@@ -436,7 +439,9 @@ def _false_disagreement(p: Params, sessions: int) -> None:
             ens, obs = V[idx[:-1]], V[idx[-1]]
             for q in range(V.shape[1]):
                 spread = {"n": n, "mean": ens[:, q].mean(), "std": ens[:, q].std(ddof=1)}
-                lo, hi = prediction_interval(spread, level)
+                interval = prediction_interval(spread, level)
+                assert interval is not None  # n >= 2 runs
+                lo, hi = interval
                 if not lo <= obs[q] <= hi:
                     bad += 1
                     break
@@ -454,7 +459,7 @@ def population(seeds: int) -> None:
         print(f"population: {pop.available()[1]}")
         return
     P = Params()
-    slow = dict(omega_a=5.0, omega_d0=5.0)
+    slow: dict[str, Any] = dict(omega_a=5.0, omega_d0=5.0)
     points = (
         ("Table 1 N_c = 10, v_u = v0", Params(N_c=10, v_u=P.v0)),
         ("Table 1 N_c = 4, v_u = 2 v0", Params(N_c=4, v_u=2 * P.v0)),

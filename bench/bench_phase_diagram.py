@@ -44,11 +44,11 @@ def per_point(p: Params, nc: np.ndarray, vu: np.ndarray) -> np.ndarray:
             d = dataclasses.replace(d0, N_c=N_c, v_u=v / d0.v0)
             n_m0 = float(fixed_points.n_m0(d))
             fp = model.FixedPoint(
-                x_c=-n_m0 * d.f_s / (n_c0 * d.kappa_c),
-                y=d.f_s / d.kappa_m,
-                n_m=n_m0,
-                n_c=n_c0,
-                exists=True,
+                x_c=np.asarray(-n_m0 * d.f_s / (n_c0 * d.kappa_c)),
+                y=np.asarray(d.f_s / d.kappa_m),
+                n_m=np.asarray(n_m0),
+                n_c=np.asarray(n_c0),
+                exists=np.asarray(True),
             )
             ev = np.linalg.eigvals(model.jacobian(d, fp))
             out[i, j] = int(model.classify_eigenvalues(ev))

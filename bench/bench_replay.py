@@ -33,6 +33,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 from ros_bench_env import REPO, loopback_env
 
@@ -65,7 +66,7 @@ def subscriber_main(bag_path: str) -> int:
     node = rclpy.create_node(
         "bench_replay_subscriber", enable_rosout=False, start_parameter_services=False
     )
-    subs = []
+    subs: list[tuple[str, Any, Any, list]] = []
     qos = QoSProfile(depth=100000, reliability=ReliabilityPolicy.RELIABLE)
     for name, td in bag.topics.items():
         pkg, sub, cls_name = td.msgtype.split("/")
@@ -93,7 +94,9 @@ def subscriber_main(bag_path: str) -> int:
     received = expected = 0
     problems = []
     for name, cls, take, lst in subs:
-        want = [on_wire(d) for d in bag.topics[name].raw]
+        raw = bag.topics[name].raw
+        assert raw is not None  # keep_raw=True
+        want = [on_wire(d) for d in raw]
         received += len(lst)
         expected += len(want)
         if [bytes(d) for d in lst] != want:
@@ -225,6 +228,7 @@ def make_recording(out: Path, seconds: float) -> tuple[int, float]:
                 if not len(td):
                     continue
                 stamps = [int(t) + r * span for t in td.log_time_ns]
+                assert td.raw is not None  # keep_raw=True
                 w.write_many(name, td.raw, stamps)
                 n += len(stamps)
     return n, reps * span / 1e9

@@ -150,7 +150,9 @@ def soak(minutes: float, warmup: float, every: float, tmp: Path, env: dict) -> s
     ]
     log = open(tmp / "sim_node.log", "w")  # noqa: SIM115 - closed below
     proc = subprocess.Popen(argv, env=env, cwd=str(REPO), stdout=log, stderr=subprocess.STDOUT)
-    rss0, rss, rc = None, [None], None
+    rss0: float | None = None
+    rss: list[float | None] = [None]
+    rc = None
     try:
         mon.spin_until(lambda: len(mon.stamps) > 0, 120, "the first traction sample")
         mon.spin_for(warmup)

@@ -35,6 +35,7 @@ import json
 import math
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.ndimage import maximum_filter1d
@@ -122,7 +123,7 @@ def sweep(
         p = base.replace(k_s=float(k_s), compliant_substrate=True)
         t0 = time.perf_counter()
         runs = [run_point(p, seed, warmup, duration, loads) for seed in range(1, seeds + 1)]
-        row = {"k_s": float(k_s)}
+        row: dict[str, Any] = {"k_s": float(k_s)}
         for key in runs[0]:
             vals = np.array([r[key] for r in runs])
             row[key] = float(vals.mean())

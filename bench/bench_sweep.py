@@ -21,6 +21,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -85,7 +86,8 @@ def _one(args, workers: int | None, tmp: Path) -> dict:
         else:
             with dask_client(
                 None, workers=workers, dashboard_address=None, connect_timeout_s=30
-            ) as client:
+            ) as c:
+                client: Any = c  # a distributed.Client
                 client.wait_for_workers(workers)
                 client.run(_warm)
                 t0 = time.perf_counter()
