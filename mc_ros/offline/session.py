@@ -114,7 +114,7 @@ def record_session(
         )
     model = simulator.model
     dt = float(simulator.sample_period)
-    node_settings = {
+    node_settings: dict[str, Any] = {
         "model": model,
         "seed": int(simulator.seed),
         "publish_rate": 1.0 / dt,
