@@ -24,6 +24,7 @@ import signal
 import sys
 import threading
 from collections.abc import Callable, Iterator, Sequence
+from typing import Protocol
 
 from mc_ros.util.errors import McRosError
 
@@ -44,7 +45,18 @@ EXIT_INTERRUPTED = 130
 #: Exit status when stdout's reader went away (128 + SIGPIPE).
 EXIT_BROKEN_PIPE = 141
 
-Main = Callable[[list[str] | None], int | None]
+
+class Main(Protocol):
+    """A tool's ``main(argv=None)``: the arguments after the program name (None: sys.argv),
+    the exit status (None: 0)."""
+
+    def __call__(self, argv: list[str] | None = None, /) -> int | None: ...
+
+
+class Entry(Protocol):
+    """A wrapped ``main``: the same call, an exit status."""
+
+    def __call__(self, argv: list[str] | None = None, /) -> int: ...
 
 
 def error_line(prog: str, exc: BaseException) -> str:
@@ -89,11 +101,11 @@ def run_console(
     return int(status or 0)
 
 
-def console_main(prog: str, *, interrupted: str = "interrupted") -> Callable[[Main], Main]:
+def console_main(prog: str, *, interrupted: str = "interrupted") -> Callable[[Main], Entry]:
     """Decorator: ``main(argv=None) -> int`` run by :func:`run_console` as ``prog``;
     ``interrupted`` is the sentence after ``prog:`` on Ctrl-C."""
 
-    def wrap(main: Main) -> Main:
+    def wrap(main: Main) -> Entry:
         @functools.wraps(main)
         def entry(argv: list[str] | None = None) -> int:
             return run_console(main, prog, argv, interrupted=interrupted)

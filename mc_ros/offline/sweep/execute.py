@@ -20,6 +20,7 @@ import traceback
 import uuid
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from mc_ros.offline.sweep.run import PointSpec, Result, RunSpec, compute
 from mc_ros.util.cli import children_ignore_sigint
@@ -83,7 +84,7 @@ def run_in_process(
 @contextlib.contextmanager
 def dask_client(
     scheduler: str | None, *, workers: int, dashboard_address: str | None, connect_timeout_s: float
-) -> Iterator[object]:
+) -> Iterator[Any]:
     """A connected :class:`dask.distributed.Client`: of a new LocalCluster on 127.0.0.1
     (``scheduler`` None) or of the scheduler at ``scheduler``. Closed (the local cluster shut
     down) on exit."""
