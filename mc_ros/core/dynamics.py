@@ -136,7 +136,7 @@ def integrate(
     def run_away(_t, s):
         return x_big - abs(s[0])
 
-    run_away.terminal = True
+    run_away.terminal = True  # type: ignore[attr-defined]  # solve_ivp's event attribute
     scale = np.array([max(abs(s0[0]), 1.0), max(abs(s0[1]), 1.0), max(d.N_m, 1.0), max(d.N_c, 1.0)])
     n = n_points or max(200, int(T * 2))
     t_eval = np.linspace(0.0, T, n)
@@ -280,11 +280,12 @@ def classify(
         chunk = 4000.0 * d.tau
         t_max = 15 * chunk
     state = initial_state(p) if state0 is None else np.asarray(state0, dtype=float).copy()
-    x0 = float(res.fixed_point["x_c"]) if res.fixed_point_exists else None
+    fp = res.fixed_point if res.fixed_point_exists else None
+    x0 = float(fp["x_c"]) if fp is not None else None
     pts = int(max(400, 40 * chunk / (period_tau * d.tau)))
     ts, xs, ys, nms, ncs, amps = [], [], [], [], [], []
     t0 = 0.0
-    dev0 = abs(state[0] * d.l0 - x0) if x0 is not None else None
+    dev0 = abs(state[0] * d.l0 - x0) if x0 is not None else 0.0  # used only with x0
     out: TrajectoryClass | None = None
     while t0 < t_max:
         tr = integrate(p, chunk, state, law=law, method=method, rtol=rtol, n_points=pts)
