@@ -12,10 +12,13 @@ from __future__ import annotations
 
 import sys
 import time
+from typing import Any
 
 import numpy as np
 
-from mc_ros.ros.replay.plan import Track
+from mc_ros.ros.lifecycle import StopRequest
+from mc_ros.ros.replay.plan import Plan, Track
+from mc_ros.util.progress import StatusLine
 
 __all__ = ["FailedPublishes", "say", "PROG", "BLOCK_THRESHOLD_S", "RETRY_PAUSE_S", "REFUSED_TRIES"]
 
@@ -38,6 +41,18 @@ class FailedPublishes:
     """The Player's handling of failed publishes (a mixin: it uses the Player's ``plan``,
     ``pubs``, ``stop``, ``status`` and counters ``blocked_count``, ``blocked_s``,
     ``blocked_topics``, ``given_up``, ``_last_error``)."""
+
+    # provided by the Player
+    plan: Plan
+    pubs: list[Any]
+    stop: StopRequest
+    status: StatusLine
+    blocked_count: int
+    blocked_s: float
+    blocked_topics: set[str]
+    given_up: set[int]
+    _last_error: str
+    _warned_long: int
 
     def _report_block(self, track: Track, seconds: float, failed: bool) -> None:
         self.blocked_count += 1

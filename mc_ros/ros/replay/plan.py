@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from mc_ros.bag.chunks import LazyDatas
 from mc_ros.bag.payloads import check_payloads, definition_for
 from mc_ros.bag.streams import resolve_topic
 from mc_ros.util.errors import McRosError
@@ -361,7 +362,15 @@ def build_plan(
         qos = resolve_qos(
             parse_offered_qos(td.offered_qos_profiles), overrides.get(out, overrides.get(n))
         )
-        datas = td.raw if len(idx) == len(td.raw) else td.raw.take(idx)
+        raw = td.raw  # read_bag(..., lazy_raw=True): a LazyDatas (not None: _unplayable)
+        assert raw is not None
+        datas: Any
+        if len(idx) == len(raw):
+            datas = raw
+        elif isinstance(raw, LazyDatas):
+            datas = raw.take(idx)
+        else:
+            datas = [raw[int(i)] for i in idx]
         tracks.append(
             Track(
                 name=n,

@@ -126,10 +126,9 @@ class Player(FailedPublishes):
         parameters the node declares at construction, ``use_sim_time`` ...) destroyed at once,
         before a subscriber can match it: a played ``/parameter_events`` carries the recorded
         events only. (The player declares no parameter afterwards.)"""
-        events = getattr(self.node, "_parameter_event_publisher", None)
-        if events is not None:
-            self.node.destroy_publisher(events)
-            self.node._parameter_event_publisher = None
+        from mc_ros.ros.rclpy_private import drop_parameter_events
+
+        drop_parameter_events(self.node)
 
     def _describe(self):
         p = self.plan
@@ -204,7 +203,9 @@ class Player(FailedPublishes):
         """Publish /clock = recorded time at wall time ``now`` (clamped to the loop's span)."""
         rec = self.plan.t_start_ns + (now - self.loop_start) * self.rate * 1e9
         rec = int(min(max(rec, self.plan.t_start_ns), self.plan.t_end_ns))
-        self.clock_pub.publish(self._clock_bytes(rec))
+        pub = self.clock_pub
+        assert pub is not None  # ticks only with --clock
+        pub.publish(self._clock_bytes(rec))
 
     def _progress(self, now: float, i: int, final: bool = False) -> None:
         p = self.plan
