@@ -13,9 +13,11 @@ See docs/analysis.md for the rules and the JSON schema. Modules: ``inputs`` (the
 arrays), ``signals`` (per-signal statistics), ``slips`` (the load-and-fail slips of the
 traction), ``classify`` (the classification rule), ``prediction`` (the mean-field
 prediction), ``population`` (the population model's prediction), ``ensemble`` (the
-stochastic kernel's ensemble), ``segments`` (segmentation and :func:`analyze`), ``report``
-and ``report_markdown`` (figures and Markdown, matplotlib). ``analyze``, ``load_recording``
-and ``recording_from_arrays`` are also at the front door (``import mc_ros``).
+stochastic kernel's ensemble), ``observe`` (segmentation, the transient and what a stretch
+shows: statistics, slips, class; used by ``segments`` and ``ensemble``), ``segments``
+(:func:`analyze`), ``report`` and ``report_markdown`` (figures and Markdown, matplotlib).
+``analyze``, ``load_recording`` and ``recording_from_arrays`` are also at the front door
+(``import mc_ros``).
 """
 
 from mc_ros.offline.analysis.classify import CLASSES, Rule, classify_signals, expected_classes
