@@ -13,9 +13,8 @@ import re
 import pytest
 from sim_node_harness import NodeProcess
 
-from mc_ros.core.model import analyse as linear_analysis
 from mc_ros.core.params import load_params
-from mc_ros.core.population.analysis import analyse as population_analysis
+from mc_ros.core.theory import get_theory
 from mc_ros.ros.parameters import DEFAULT_STOCHASTIC_PRESET
 
 pytestmark = pytest.mark.ros
@@ -23,16 +22,17 @@ pytestmark = pytest.mark.ros
 
 def test_start_lines_name_the_paper_and_the_population_prediction(ros_env):
     p = load_params(DEFAULT_STOCHASTIC_PRESET)[0]
-    paper = linear_analysis(p).phase
-    pop = population_analysis(p)
-    traction = f"{pop['fixed_point']['traction']:.6g}"
+    paper = get_theory("meanfield").analyse(p).phase
+    pop = get_theory("population").analyse(p)
+    assert pop.fixed_point is not None
+    traction = f"{pop.fixed_point['traction']:.6g}"
     node = NodeProcess(ros_env, [])
     try:
         first = node.wait_for_line(r"stochastic model at .*predicted phase", timeout=60)
         assert f"predicted phase {paper} (paper's mean field)" in first, first
         assert re.search(r"population theory: (computing|phase )", first), first
         line = node.wait_for_line(r"start parameters: population theory: phase", timeout=60)
-        assert f"phase {pop['phase']}, traction {traction} N" in line, (line, pop)
+        assert f"phase {pop.phase}, traction {traction} N" in line, (line, pop.phase)
         assert f"paper's mean field: predicted phase {paper}" in line, line
         # on the default the two theories differ: no fixed point in the paper's ODE, a stable
         # state of about -21 pN in the population model

@@ -32,6 +32,7 @@ from rclpy.serialization import serialize_message
 from mc_ros.bag import StreamEncoder
 from mc_ros.core.params import PARAM_SPECS, Params
 from mc_ros.core.population.background import BackgroundAnalysis
+from mc_ros.core.theory import get_theory
 from mc_ros.ros.budget import PublishBudget
 from mc_ros.ros.recording import NodeRecorder
 from mc_ros.sim import Simulator
@@ -186,9 +187,10 @@ _DIAG_LEVEL = {
 
 
 class Predictions:
-    """What the theories predict for the current parameters: the paper's linear analysis
-    (:func:`mc_ros.core.model.analyse`, at once) and the population model
-    (:class:`~mc_ros.core.population.background.BackgroundAnalysis`, off the caller's thread).
+    """What the theories of :mod:`mc_ros.core.theory` predict for the current parameters: the
+    paper's linear analysis (``meanfield``, at once) and the population model (``population``,
+    off the caller's thread in a
+    :class:`~mc_ros.core.population.background.BackgroundAnalysis`).
 
     ``logger``: where a failed analysis is said."""
 
@@ -197,18 +199,17 @@ class Predictions:
         self.phase = "unknown"  #: the paper's phase (S/SS/US/U), ``unknown`` when it fails
         self.frequency_hz: float | None = None  #: its oscillation frequency, None if none
         self.error = ""  #: why the linear analysis failed ("" = it did not)
-        self.population = BackgroundAnalysis()
+        self._paper = get_theory("meanfield")
+        self.population = BackgroundAnalysis()  # the registry's "population" theory
 
     def update(self, p: Params) -> None:
         """Predict for ``p``: the linear analysis now, the population model in the background."""
         try:
-            from mc_ros.core.model import analyse
-
             # extreme but valid parameters overflow inside the analysis; /diagnostics flags
             # them (degenerate_parameters), so numpy's warnings would only be noise
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)
-                r = analyse(p)
+                r = self._paper.analyse(p)
             self.error = ""
             self.phase, self.frequency_hz = r.phase, r.oscillation_frequency_hz
         except Exception as exc:  # noqa: BLE001
