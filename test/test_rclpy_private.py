@@ -18,6 +18,7 @@ import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.parameter_service import ParameterService
 
 from mc_ros.ros.rclpy_private import (
     ExplainingNode,
@@ -32,20 +33,30 @@ PINNED_RCLPY = "7.1.6"
 #: sha256 (first 16 hex digits) of inspect.getsource of each rclpy method relied on
 PINNED_SOURCES = {
     # overridden by ExplainingNode (signature and the "read-only" in its reason)
-    "_apply_descriptor": "af8597751ff11f83",
+    "Node._apply_descriptor": "af8597751ff11f83",
     # call _apply_descriptor for every parameter, on set and on declare; publish the event on
     # _parameter_event_publisher; read _parameter_overrides on declare
-    "_apply_descriptors": "064c94c11207bc10",
-    "_set_parameters_atomically_common": "679b676ba246fec1",
-    "_declare_parameter_common": "b0c4191ab7d90c44",
-    "declare_parameters": "322b8feb9be7d6f6",
+    "Node._apply_descriptors": "064c94c11207bc10",
+    "Node._set_parameters_atomically_common": "679b676ba246fec1",
+    "Node._declare_parameter_common": "b0c4191ab7d90c44",
+    "Node.declare_parameters": "322b8feb9be7d6f6",
     # fills _parameter_overrides and creates _parameter_event_publisher
-    "__init__": "e5804d2a0a6de69c",
+    "Node.__init__": "e5804d2a0a6de69c",
+    # public behaviour ParameterGate relies on: the pre-set callbacks run before rclpy's
+    # undeclared-name check (which lets '' through), and a ParameterNotDeclaredException they
+    # raise is the parameter service's reason
+    "Node._set_parameters_atomically": "2395bfbd51b41134",
+    "Node._check_undeclared_parameters": "6a71f313654786ac",
+    "ParameterService._set_parameters_callback": "0a78fda3e2e529aa",
+    "ParameterService._set_parameters_atomically_callback": "531b5cc44d81a592",
 }
+_OWNERS = {"Node": Node, "ParameterService": ParameterService}
 
 
-def _source_hash(name: str) -> str:
-    return hashlib.sha256(inspect.getsource(getattr(Node, name)).encode()).hexdigest()[:16]
+def _source_hash(qualname: str) -> str:
+    owner, name = qualname.split(".")
+    src = inspect.getsource(getattr(_OWNERS[owner], name))
+    return hashlib.sha256(src.encode()).hexdigest()[:16]
 
 
 def test_pinned_rclpy_version():
@@ -57,8 +68,8 @@ def test_pinned_rclpy_version():
 @pytest.mark.parametrize("name", sorted(PINNED_SOURCES))
 def test_relied_on_rclpy_source_is_unchanged(name):
     assert _source_hash(name) == PINNED_SOURCES[name], (
-        f"rclpy's Node.{name} changed: mc_ros/ros/rclpy_private.py relies on it (review, then "
-        "update PINNED_SOURCES)"
+        f"rclpy's {name} changed: mc_ros/ros/rclpy_private.py or ParameterGate relies on it "
+        "(review, then update PINNED_SOURCES)"
     )
 
 
@@ -155,5 +166,30 @@ def test_parameter_event_hook_sees_each_published_event(context):
         assert "/parameter_events" not in dict(
             node.get_publisher_names_and_types_by_node(node.get_name(), node.get_namespace())
         )
+    finally:
+        node.destroy_node()
+
+
+def test_pre_set_callback_sees_unknown_names_first(context):
+    """ParameterGate refuses unknown names (``''`` included) from its pre-set callback: rclpy
+    calls it before its own undeclared-name check, and the exception it raises leaves
+    set_parameters as is (the parameter service answers with its message)."""
+    from mc_ros.ros.parameters import UnknownParameterError
+
+    node = Node("rclpy_private_probe", context=context, start_parameter_services=False)
+    try:
+        node.declare_parameter("x", 1.0)
+
+        def pre_set(params: list[Parameter]) -> list[Parameter]:
+            unknown = [p.name for p in params if not node.has_parameter(p.name)]
+            if unknown:
+                raise UnknownParameterError(unknown, ["x"])
+            return params
+
+        node.add_pre_set_parameters_callback(pre_set)
+        for name in ("", "foo"):
+            with pytest.raises(UnknownParameterError, match=f"unknown parameter {name!r}"):
+                node.set_parameters([Parameter(name, value=1.0)])
+        assert not node.has_parameter("")
     finally:
         node.destroy_node()
