@@ -272,3 +272,35 @@ def test_extreme_parameters_stay_finite():
             s = Samples.concatenate([sim.advance(0.05), sim.advance(0.05)])
             for f in SAMPLE_FIELDS:
                 assert np.all(np.isfinite(getattr(s, f))), (trial, sim.model, f, ch)
+
+
+def test_the_registry_and_the_shared_state_of_every_simulator():
+    """MODELS names each simulator by its ``model``; the base owns the seed check, the clock
+    and reset for all of them (make_simulator's error lists the names)."""
+    from mc_ros.sim import MODELS, PopulationSimulator
+
+    assert dict(MODELS) == {
+        "stochastic": StochasticSimulator,
+        "meanfield": MeanFieldSimulator,
+        "population": PopulationSimulator,
+    }
+    with pytest.raises(ParameterError, match="'stochastic', 'meanfield', 'population'"):
+        make_simulator("langevin", T1)
+    for name in MODELS:
+        with pytest.raises(ParameterError, match="seed"):
+            make_simulator(name, P10, seed=-1)
+        with pytest.raises(ParameterError, match="sample_period"):
+            make_simulator(name, P10, sample_period=0.0)
+        sim = make_simulator(name, P10, seed=3, sample_period=0.01)
+        assert (sim.model, sim.seed, sim.sample_period, sim.t) == (name, 3, 0.01, 0.0)
+        with pytest.raises(ParameterError, match="seed"):
+            sim.reset(seed=-2)
+        if name == "population":  # ~10 s a step of the grids: the streaming tests cover it
+            continue
+        first = sim.advance(0.05)
+        assert sim.t == pytest.approx(0.05) and len(first) == 5
+        sim.reset(seed=4)
+        assert (sim.seed, sim.t, sim.budget_exceeded) == (4, 0.0, 0)
+        again = make_simulator(name, P10, seed=4, sample_period=0.01).advance(0.05)
+        _same(sim.advance(0.05), again)
+    assert MODELS["stochastic"].integral_counts and not MODELS["meanfield"].integral_counts

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from scipy.special import lambertw
@@ -16,7 +16,23 @@ from scipy.special import lambertw
 from mc_ros.core.limits import capped_exp as _exp
 from mc_ros.core.params import Dimensionless
 
-__all__ = ["FixedPoint", "fixed_point", "saddle_node_N_c", "n_c0_stable", "n_c0_branches", "n_m0"]
+__all__ = [
+    "FixedPoint",
+    "fixed_point",
+    "saddle_node_N_c",
+    "n_c0_stable",
+    "n_c0_branches",
+    "n_m0",
+    "on_grid",
+]
+
+
+def on_grid(d: Dimensionless, **arrays: np.ndarray) -> Dimensionless:
+    """``d`` with some fields replaced by numpy arrays that broadcast together: the form the
+    vectorised functions of the model take (:class:`Dimensionless` annotates its fields for
+    one point)."""
+    values: dict[str, Any] = dict(arrays)
+    return dataclasses.replace(d, **values)
 
 
 def n_m0(d: Dimensionless):
@@ -62,7 +78,7 @@ def _branch_setup(d: Dimensionless):
     shape = np.broadcast_shapes(N_c.shape, a.shape, koff.shape, np.shape(d.k_on))
     N_c, a, koff = (np.broadcast_to(v, shape).astype(float) for v in (N_c, a, koff))
     zero = koff <= 0
-    dd = dataclasses.replace(d, k_off=np.where(zero, 1.0, koff), N_c=N_c)
+    dd = on_grid(d, k_off=np.where(zero, 1.0, koff), N_c=N_c)
     n_max = np.broadcast_to(_n_c_max(dd), shape)
     with np.errstate(all="ignore"):
         g_max = _g(np.minimum(n_max, N_c), dd, a)

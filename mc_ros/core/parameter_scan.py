@@ -7,11 +7,9 @@ No ROS import here.
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
-from mc_ros.core.fixed_points import fixed_point, saddle_node_N_c
+from mc_ros.core.fixed_points import fixed_point, on_grid, saddle_node_N_c
 from mc_ros.core.params import Dimensionless, Params
 from mc_ros.core.stability import (
     characteristic_coefficients,
@@ -33,7 +31,7 @@ __all__ = ["boundaries", "phase_grid"]
 
 def _coeffs_along(d: Dimensionless, v_u):
     """(coefficients, exists) at dimensionless velocities ``v_u`` for the point ``d``."""
-    dd = dataclasses.replace(d, v_u=np.asarray(v_u, dtype=float))
+    dd = on_grid(d, v_u=np.asarray(v_u, dtype=float))
     if np.all(np.asarray(d.k_off) == 0):
         return coefficients_koff0(dd), np.ones(np.shape(v_u), dtype=bool)
     fp = fixed_point(dd)

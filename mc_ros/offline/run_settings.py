@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from mc_ros.core.params import ParameterError
-from mc_ros.sim import DEFAULT_MAX_STEP, DEFAULT_SAMPLE_PERIOD
+from mc_ros.sim import DEFAULT_MAX_STEP, DEFAULT_SAMPLE_PERIOD, MODELS
 from mc_ros.util.cli_types import positive
 
 __all__ = ["RunSettings", "run_settings", "add_run_options"]
@@ -58,9 +58,10 @@ def run_settings(
     else:
         sp = DEFAULT_SAMPLE_PERIOD
     options: dict[str, Any] = {}
-    if name == "stochastic" and max_step is not None:
+    takes = MODELS[name].run_options  # what the simulator of that name accepts
+    if "max_step" in takes and max_step is not None:
         options["max_step"] = max_step
-    elif name == "meanfield":
+    if "law" in takes:
         options["law"] = law or str(extra.get("force_velocity", "linear"))
     return RunSettings(name, seed if seed is not None else int(extra.get("seed", 0)), sp, options)
 

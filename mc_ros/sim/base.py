@@ -392,6 +392,8 @@ class GridSimulator(Simulator):
 
     #: whether N_m and N_c must be whole numbers (the simulator counts molecules)
     integral_counts: ClassVar[bool] = False
+    #: the run options of the command lines (``--max-step``, ``--law``) it takes, by keyword
+    run_options: ClassVar[frozenset[str]] = frozenset()
 
     def __init__(
         self, params: Params, seed: int = 0, sample_period: float = DEFAULT_SAMPLE_PERIOD

@@ -60,6 +60,7 @@ class MeanFieldSimulator(DeadlineChunks, GridSimulator):
     """The mean-field ODE with the simulator interface (see the module docstring)."""
 
     model = "meanfield"
+    run_options = frozenset({"law"})
 
     def __init__(
         self,

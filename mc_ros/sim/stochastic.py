@@ -71,6 +71,7 @@ class StochasticSimulator(GridSimulator):
 
     model = "stochastic"
     integral_counts = True
+    run_options = frozenset({"max_step"})
 
     def __init__(
         self,

@@ -80,7 +80,8 @@ def analyse(p: Params, resolution: float = 1.0) -> dict:
         return _with_notes(out, notes)
     fp = pick_stable(sss)
     out["phase"] = fp.phase
-    out["eigenvalues"] = [[float(e.real), float(e.imag)] for e in fp.eigenvalues[:8]]
+    ev = fp.eigenvalues if fp.eigenvalues is not None else np.zeros(0, complex)
+    out["eigenvalues"] = [[float(e.real), float(e.imag)] for e in ev[:8]]
     out["oscillation_frequency_hz"] = fp.oscillation_frequency_hz
     out["fixed_point"] = {k: v for k, v in fp.as_dict().items() if k != "phase"}
     out["steady_states"] = [s.as_dict() for s in sss]
@@ -108,10 +109,7 @@ def _growth(p: Params) -> tuple[float, float | None, str]:
 
 
 def _hopf_scan(p: Params, name: str, values: np.ndarray) -> dict:
-    g = []
-    for v in values:
-        g.append(_growth(p.replace(**{name: float(v)}))[0])
-    g = np.array(g)
+    g = np.array([_growth(p.replace(**{name: float(v)}))[0] for v in values])
     pts = []
     for i in range(len(values) - 1):
         if np.isfinite(g[i]) and np.isfinite(g[i + 1]) and np.sign(g[i]) != np.sign(g[i + 1]):

@@ -1,7 +1,8 @@
-"""The population model's prediction computed off the caller's thread, for sim_node's
-/diagnostics (``predicted_phase_population``, ``predicted_traction_population``): the stream
-never waits for :func:`~mc_ros.core.population.analyse` (0.1-0.5 s); until it has finished
-for the current parameters both read ``pending``.
+"""A theory's prediction computed off the caller's thread -- by default the population
+model's, for sim_node's /diagnostics (``predicted_phase_population``,
+``predicted_traction_population``): the stream never waits for the theory's
+:meth:`~mc_ros.core.theory.Theory.analyse` (0.1-0.5 s for the population model); until it has
+finished for the current parameters both read ``pending``.
 """
 
 from __future__ import annotations
@@ -9,7 +10,7 @@ from __future__ import annotations
 import threading
 
 from mc_ros.core.params import Params
-from mc_ros.core.population.analysis import analyse
+from mc_ros.core.theory import Theory, get_theory
 
 __all__ = ["BackgroundAnalysis", "PENDING"]
 
@@ -18,12 +19,15 @@ PENDING = "pending"
 
 
 class BackgroundAnalysis:
-    """:func:`analyse` of the latest :meth:`submit`\\ ted parameters in a daemon thread.
+    """``theory``'s analysis (default: the registry's ``population``) of the latest
+    :meth:`submit`\\ ted parameters in a daemon thread, as its JSON document
+    (:meth:`~mc_ros.core.theory.TheoryResult.to_json`).
 
     One computation at a time; parameters submitted meanwhile replace each other, and only
     the latest is computed next (a result for superseded parameters is dropped)."""
 
-    def __init__(self) -> None:
+    def __init__(self, theory: Theory | None = None) -> None:
+        self.theory = theory if theory is not None else get_theory("population")
         self._lock = threading.Lock()
         self._want: Params | None = None  # latest submitted
         self._done: tuple[Params, dict] | None = None
@@ -38,7 +42,7 @@ class BackgroundAnalysis:
                 return
             if self._thread is None or not self._thread.is_alive():
                 self._thread = threading.Thread(
-                    target=self._work, name="population-analysis", daemon=True
+                    target=self._work, name=f"{self.theory.name}-analysis", daemon=True
                 )
                 self._thread.start()
 
@@ -50,7 +54,7 @@ class BackgroundAnalysis:
                     self._thread = None
                     return
             try:
-                res = analyse(p)
+                res = self.theory.analyse(p).to_json()
             except Exception as exc:  # noqa: BLE001 - reported in the values, never raised
                 res = {"phase": "NFP", "fixed_point": None, "error": str(exc)}
             with self._lock:
@@ -68,7 +72,7 @@ class BackgroundAnalysis:
         return True
 
     def result(self) -> dict | None:
-        """analyse's document for the latest submitted parameters, or None while pending."""
+        """The theory's document for the latest submitted parameters, or None while pending."""
         with self._lock:
             if self._done is None or self._done[0] is not self._want:
                 return None

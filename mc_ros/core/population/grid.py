@@ -268,7 +268,7 @@ def _block_widths(M: int, w0: float, ratio: float = LAYER_RATIO) -> np.ndarray:
     """Cell widths of one block (fractions of sigma, from the top face downwards): geometric
     from w0 with ``ratio`` up to 1/M, then uniform cells of at most 1/M filling the block."""
     h = 1.0 / M
-    geo = []
+    geo: list[float] = []
     w = w0
     while w < h and sum(geo) + w < 0.5:
         geo.append(w)

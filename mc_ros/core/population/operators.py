@@ -203,7 +203,8 @@ def dynamic_operators(
     k_hi = int(math.ceil((stall_extension(p) + Y) / p.sigma)) + 1
     if refine:
         h, r = 1.0 / M, LAYER_RATIO ** (1 / resolution)
-        geo, w = [], min(refine / resolution, h)
+        geo: list[float] = []
+        w = min(refine / resolution, h)
         while w < h and sum(geo) + w < 0.25:
             geo.append(w)
             w *= r

@@ -14,7 +14,7 @@ from scipy.sparse.linalg import splu
 
 from mc_ros.core.labels import Phase
 from mc_ros.core.params import Params
-from mc_ros.core.population.grid import REFINE_COARSE, source_vector
+from mc_ros.core.population.grid import REFINE_COARSE, PopulationError, source_vector
 from mc_ros.core.population.operators import steady_operators
 from mc_ros.core.population.steady import SteadyState, force_balance
 
@@ -131,7 +131,7 @@ def _eigs_refined(p: Params, ss: SteadyState, k: int = 8) -> np.ndarray:
     ev = sla.eigvals(jacobian(p, coarse), check_finite=False, overwrite_a=True)
     ev = ev[np.argsort(-ev.real)]
     S, U, W = _lowrank_parts(p, ss)
-    out = []
+    out: list[complex] = []
     for lam in ev[: k + 4]:
         if lam.imag < -1e-12 * max(1, abs(lam)):
             continue  # conjugates are added below
@@ -142,8 +142,8 @@ def _eigs_refined(p: Params, ss: SteadyState, k: int = 8) -> np.ndarray:
             out += [complex(r.real, abs(r.imag)), complex(r.real, -abs(r.imag))]
         if len(out) >= k:
             break
-    out = np.array(out)
-    return out[np.argsort(-out.real, kind="stable")]
+    found = np.array(out)
+    return found[np.argsort(-found.real, kind="stable")]
 
 
 def stability(p: Params, ss: SteadyState, method: str = "refined") -> dict:
@@ -169,9 +169,10 @@ def stability(p: Params, ss: SteadyState, method: str = "refined") -> dict:
     return {"eigenvalues": ev, "phase": phase, "oscillation_frequency_hz": freq}
 
 
-def pick_stable(sss: list[SteadyState]) -> SteadyState | None:
+def pick_stable(sss: list[SteadyState]) -> SteadyState:
+    """The first stable steady state (S or SS) of ``sss``, else the first one."""
     if not sss:
-        return None
+        raise PopulationError("no steady state to pick from (no root of the force balance)")
     for s in sss:
         if s.phase in (Phase.S, Phase.SS):
             return s

@@ -163,9 +163,10 @@ def make_system(
     check_params(p)
     if V_max is None:
         V_max = default_V_max(p)
-    if refine == "auto":
-        refine = _auto_refine(p, resolution)
-    ops = dynamic_operators(p, V_max, resolution, refine)
+    fine = _auto_refine(p, resolution) if refine == "auto" else refine
+    if isinstance(fine, str):
+        raise PopulationError(f"refine = {fine!r}: expected a number, None or 'auto'")
+    ops = dynamic_operators(p, V_max, resolution, fine)
     v_eps = V_EPS_FRACTION * max(p.v_u, 1e-9)
     f, jac, V_of, nz = _rhs_factory(p, ops, v_eps, EPS_V)
     scale = np.concatenate([np.full(nz, max(p.N_m, p.N_c)), [max(p.v_u, 1e-9)]])

@@ -19,6 +19,7 @@ import numpy as np
 from mc_ros.core.labels import ObservedClass, Phase, TrajectoryKind
 from mc_ros.offline.analysis.signals import SignalStats
 from mc_ros.offline.analysis.slips import Slips, detect_slips, load_and_fail, slip_signal
+from mc_ros.sim import MODELS
 
 __all__ = ["CLASSES", "Rule", "classify_signals", "expected_classes", "agreement", "segment_slips"]
 
@@ -382,7 +383,7 @@ def agreement(
                 "load (docs/kernel.md), so it does not apply here: compare with the "
                 "population theory and the stochastic ensemble"
             )
-        elif model == "stochastic":
+        elif model in MODELS and MODELS[model].integral_counts:  # counts molecules
             note += (
                 "; the stochastic model (finite N_m, N_c) does not follow the mean-field "
                 "prediction here"

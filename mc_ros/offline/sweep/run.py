@@ -30,6 +30,7 @@ from mc_ros.core.params import Params
 from mc_ros.core.theory import Theory, get_theory
 from mc_ros.offline.analysis import (
     Rule,
+    Segment,
     analyze,
     predict,
     recording_from_arrays,
@@ -202,16 +203,9 @@ def analysis_rule(p: Params, duration_s: float, transient: float | str) -> Rule:
     return Rule(transient=transient_duration(Rule(), duration_s, pred))
 
 
-def _slip_frequency(seg) -> float:
-    """The analysis's slip frequency [Hz] when it measures slips, else NaN."""
-    slips = getattr(seg, "slips", None)
-    if slips is None:
-        slips = seg.to_json().get("observed", {}).get("slips")
-    if slips is None:
-        return math.nan
-    if isinstance(slips, dict):
-        return _num(slips.get("frequency_hz"))
-    return _num(getattr(slips, "frequency_hz", None))
+def _slip_frequency(seg: Segment) -> float:
+    """The analysis's slip frequency [Hz] (NaN without traction)."""
+    return math.nan if seg.slips is None else _num(seg.slips.frequency_hz)
 
 
 def summarise(arrays: dict[str, np.ndarray], spec: RunSpec) -> dict[str, float]:
