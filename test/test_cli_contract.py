@@ -435,3 +435,26 @@ def test_parameter_options_in_help(name, tmp_path):
     assert "-p NAME=VALUE, --param NAME=VALUE" in text
     assert "--params-file PATH|PRESET" in text
     assert "issue" not in text.lower()
+
+
+@pytest.mark.parametrize(
+    "name,argv",
+    [
+        ("mc_stability", ["--json", "--boundaries"]),
+        ("mc_simulate", ["--duration", "0.1"]),
+        ("mc_phase_diagram", ["--no-plot", "-n", "4", "--out", "pd"]),
+    ],
+)
+def test_closed_stdout_is_quiet(name, argv, tmp_path):
+    """``TOOL ... | head`` whose reader is gone: no traceback, nothing on stderr, 141."""
+    proc = subprocess.Popen(
+        [str(BIN / name), *argv],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    proc.stdout.close()  # type: ignore[union-attr]
+    _, err = proc.communicate(timeout=120)
+    assert err == "" and proc.returncode == 141, (proc.returncode, err)
