@@ -92,7 +92,9 @@ def test_params_and_errors():
     assert isinstance(err.value, mc_ros.McRosError) and "N_c" in str(err.value)
 
 
-@pytest.mark.parametrize("model", ["stochastic", "meanfield", "population"])
+@pytest.mark.parametrize(
+    "model", ["stochastic", "meanfield", pytest.param("population", marks=pytest.mark.slow)]
+)
 def test_make_simulator_streams_samples(model):
     sim = mc_ros.make_simulator(model, mc_ros.Params(N_c=10.0), seed=3)
     s = sim.advance(0.1)
@@ -152,6 +154,7 @@ def readme_python_blocks() -> list[str]:
     return re.findall(r"^```python\n(.*?)^```", text, flags=re.S | re.M)
 
 
+@pytest.mark.slow
 def test_readme_python_examples_use_the_front_door_and_run():
     blocks = readme_python_blocks()
     assert blocks, "README.md has no ```python example"
