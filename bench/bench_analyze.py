@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Speed of mc_analyze on a 1-hour, 200 Hz recording of all topics (issue 5, Speed).
+"""Speed of mc_analyze on a 1-hour, 200 Hz recording of all topics.
 
 Not a test. Builds (once; ``--keep DIR`` reuses it) a bag as sim_node records it: the six sample
 topics at 200 Hz for ``--seconds`` (default 3600) -- a 7 Hz limit-cycle-like x_c, y, n_m, n_c,

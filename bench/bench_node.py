@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Speed of sim_node beside a bare rclpy publisher of the same messages (issue 4, Speed).
+"""Speed of sim_node beside a bare rclpy publisher of the same messages.
 
 Not a test. In one run, for publish_rate 200 and 1000 Hz at real_time_factor 1 with recording
 on, it starts sim_node (namespace /bench_node) and, side by side, a bare rclpy publisher of the

@@ -1,4 +1,4 @@
-"""Speed of the population model (issue 14; not a timed test): one point (all steady states
+"""Speed of the population model (not a timed test): one point (all steady states
 and the 8 rightmost eigenvalues) at the validation points, and an N_c-v_u diagram (Table 1,
 N_c 1-40, v_u 0.1-10 v0) on two processes with the progress bar.
 

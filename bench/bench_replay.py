@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Speed of mc_replay beside a bare rclpy publisher loop of the same messages (issue 6, Speed).
+"""Speed of mc_replay beside a bare rclpy publisher loop of the same messages.
 
 Not a test. It builds a 200 Hz recording of all topics -- the committed sim_node session
 (test/data/sim_node_session: n_m, n_c, x_c, y, substrate_displacement, traction at 200 Hz,

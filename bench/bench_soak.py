@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Soak of sim_node: 10 minutes at 200 Hz while recording; RSS growth and missing samples.
 
-Not a test (issue 13: "the soak stays as it is"). It starts sim_node (stochastic default,
+Not a test: it runs for minutes. It starts sim_node (stochastic default,
 publish_rate 200 Hz, ``record:=true`` into a temporary directory), subscribes to its traction
 stream from this process (reliable, keep_last 1000, raw: counting stamps only), and samples the
 node's resident set size (VmRSS from /proc) every ``--every`` seconds. After ``--minutes`` it
@@ -14,7 +14,7 @@ stops the node with SIGINT (which finishes the bag) and reads the bag back. It p
 * the samples the subscriber received and the gaps among them;
 * the node's overruns and budget counts from its last /diagnostics.
 
-The reference (issue 13, 2-core shared machine): 10 minutes, RSS +2.9 MB, 0 of 120,132 samples
+The reference (a 2-core shared machine): 10 minutes, RSS +2.9 MB, 0 of 120,132 samples
 missing. The last line is the summary.
 
     python bench/bench_soak.py [--minutes 10] [--warmup 30] [--every 10]

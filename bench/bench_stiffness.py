@@ -1,5 +1,5 @@
 """Stiffness sensing: the Chan & Odde (2008) motor-clutch set on a compliant substrate, swept
-over k_s (issue 11; docs/substrate.md, "The stiffness sweep").
+over k_s (docs/substrate.md, "The stiffness sweep").
 
 For each k_s (log-spaced, >= 4 decades) the stochastic kernel runs ``--seeds`` seeds of
 ``--duration`` s after ``--warmup`` s; reported per point (means over seeds, +- the spread of
