@@ -121,8 +121,10 @@ def children_ignore_sigint() -> Iterator[None]:
     Python child then raises no KeyboardInterrupt), the previous handler restored after.
 
     Ctrl-C in a terminal reaches the whole process group: so only the tool's own process
-    reacts (one line) and ends its workers, which print no tracebacks. Nothing to do outside
-    the main thread, where signal handlers cannot be set."""
+    reacts (one line) and ends its workers, which print no tracebacks. A Ctrl-C during the
+    block itself (the workers starting, a few seconds for a Dask cluster) is ignored: only
+    SIG_IGN survives a child's exec, so it cannot be deferred. Nothing to do outside the main
+    thread, where signal handlers cannot be set."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
