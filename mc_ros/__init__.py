@@ -66,19 +66,19 @@ if TYPE_CHECKING:  # for type checkers only: at run time the names come from __g
     from mc_ros.offline.analysis import analyze, load_recording, recording_from_arrays
     from mc_ros.sim import make_simulator
     from mc_ros.util.errors import McRosError
+else:  # at run time only, so that a type checker still flags a name the front door lacks
 
+    def __getattr__(name: str) -> object:
+        """Import an exported name from its module on first use (PEP 562), then keep it."""
+        try:
+            module = _EXPORTS[name]
+        except KeyError:
+            raise AttributeError(f"module 'mc_ros' has no attribute {name!r}") from None
+        import importlib
 
-def __getattr__(name: str) -> object:
-    """Import an exported name from its module on first use (PEP 562), then keep it here."""
-    try:
-        module = _EXPORTS[name]
-    except KeyError:
-        raise AttributeError(f"module 'mc_ros' has no attribute {name!r}") from None
-    import importlib
-
-    value = vars(importlib.import_module(module))[name]
-    globals()[name] = value
-    return value
+        value = vars(importlib.import_module(module))[name]
+        globals()[name] = value
+        return value
 
 
 def __dir__() -> list[str]:
