@@ -39,7 +39,7 @@ from mc_ros.bag.parameter_events import event_value
 from mc_ros.core.params import PARAM_SPECS, Params, load_params
 from mc_ros.offline.run_settings import add_run_options, run_settings
 from mc_ros.offline.schedule import normalize_schedule, parse_schedule_text, run_schedule
-from mc_ros.sim import SAMPLE_FIELDS, Samples, make_simulator
+from mc_ros.sim import MODELS, SAMPLE_FIELDS, Samples, make_simulator
 from mc_ros.util.cli import console_main
 from mc_ros.util.cli_types import (
     OneLineParser,
@@ -170,7 +170,7 @@ WRITERS = {".npz": NpzWriter, ".csv": CsvWriter, ".mcap": McapWriter}
 # ---------------------------------------------------------------------------------------------
 
 #: the ``--model`` choices (:data:`mc_ros.sim.MODELS`)
-SIM_MODELS = ("stochastic", "meanfield", "population")
+SIM_MODELS = tuple(MODELS)  #: --model choices: the simulators' registry
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -103,7 +103,7 @@ def theory_json(theory: Theory, p: Params, args: argparse.Namespace) -> dict:
         (args.integrate, Capability.INTEGRATE),
     ):
         if flag and not theory.supports(capability):
-            print(f"mc_stability: {theory.name}: no {capability.name.lower()}", file=sys.stderr)
+            print(f"mc_stability: {theory.name}: no {capability.label}", file=sys.stderr)
     if args.boundaries and res.ok and theory.supports(Capability.BOUNDARIES):
         res = res.with_boundaries(theory.boundaries(p, args.v_u_max))
     if args.integrate and res.ok and theory.supports(Capability.INTEGRATE):

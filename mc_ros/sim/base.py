@@ -1,6 +1,8 @@
 """The streaming interface of the motor-clutch simulators, and what both implementations share.
 
-Two classes implement :class:`Simulator`; the ROS node and ``mc_simulate`` use nothing else.
+Three classes implement :class:`Simulator` (:data:`mc_ros.sim.MODELS`); the ROS node and
+``mc_simulate`` use nothing else. The third, ``PopulationSimulator`` (:mod:`mc_ros.sim.population`),
+integrates the population model.
 
 ``StochasticSimulator(params, seed=0, sample_period=0.005, max_step=2e-4, clamped=False,
 initial="free")`` (:mod:`mc_ros.sim.stochastic`)
@@ -17,8 +19,9 @@ initial="fixed_point")`` (:mod:`mc_ros.sim.meanfield`)
 
 Common interface (all quantities SI):
 
-* ``.params`` -- the current :class:`~mc_ros.core.params.Params`; ``.model`` -- "stochastic" or
-  "meanfield"; ``.sample_period`` [s]; ``.seed``.
+* ``.params`` -- the current :class:`~mc_ros.core.params.Params`; ``.model`` -- the name in
+  :data:`mc_ros.sim.MODELS` ("stochastic", "meanfield", "population"); ``.sample_period`` [s];
+  ``.seed`` (a non-negative integer, checked by the base for every model).
 * ``.t`` -- simulated time [s] since construction or the last ``reset``.
 * ``.advance(duration) -> Samples`` -- simulate ``duration`` seconds and return the samples with
   ``t`` in ``(t_prev, t_prev + duration]`` on the global grid ``t = k * sample_period``
@@ -164,7 +167,7 @@ class Simulator(abc.ABC):
     @property
     @abc.abstractmethod
     def model(self) -> str:
-        """ "stochastic" or "meanfield"."""
+        """The registry name: "stochastic", "meanfield" or "population"."""
 
     @property
     @abc.abstractmethod

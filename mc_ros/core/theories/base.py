@@ -62,6 +62,11 @@ class Capability(enum.Flag):
     #: :meth:`Theory.integrate`: a classified trajectory of the theory's dynamics
     INTEGRATE = enum.auto()
 
+    @property
+    def label(self) -> str:
+        """The capability in messages: ``steady states``, ``boundaries``, ..."""
+        return (self.name or "none").lower().replace("_", " ")
+
 
 def json_safe(obj: Any) -> Any:
     """``obj`` with NaN and infinities replaced by None, lists for tuples (JSON-safe)."""
@@ -220,7 +225,7 @@ class Theory(ABC):
         return capability in self.capabilities
 
     def _refuse(self, capability: Capability) -> CapabilityError:
-        return CapabilityError(f"theory {self.name!r} has no {capability.name!s}".lower())
+        return CapabilityError(f"theory {self.name!r} has no {capability.label}")
 
     @abstractmethod
     def analyse(self, p: Params) -> TheoryResult:

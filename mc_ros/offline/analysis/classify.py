@@ -383,7 +383,7 @@ def agreement(
                 "load (docs/kernel.md), so it does not apply here: compare with the "
                 "population theory and the stochastic ensemble"
             )
-        elif model in MODELS and MODELS[model].integral_counts:  # counts molecules
+        elif model is not None and model in MODELS and MODELS[model].integral_counts:
             note += (
                 "; the stochastic model (finite N_m, N_c) does not follow the mean-field "
                 "prediction here"

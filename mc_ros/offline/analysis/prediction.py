@@ -80,7 +80,7 @@ def _limit_cycle_cached(key: tuple) -> dict:
     if c.cls == TrajectoryKind.LIMIT_CYCLE and c.frequency_hz:
         out["limit_cycle"] = {
             "frequency_hz": float(c.frequency_hz),
-            "amplitude_x_c": float(c.amplitude_x_c),
+            "amplitude_x_c": None if c.amplitude_x_c is None else float(c.amplitude_x_c),
         }
     return out
 
