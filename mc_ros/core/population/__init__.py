@@ -11,7 +11,8 @@ docs/population.md, numbered after docs/kernel.md's (1)-(6)):
   binding at x = 0 at rate k_on (N_c - n_c) (k_off = 0: exactly two numbers, n_c and S_c);
 * the filament: Gamma V = -kappa_m int y rho dy - kappa_c int x q dx (no noise).
 
-Public interface (SI units):
+The theory registry offers it as ``mc_ros.core.theory.get_theory("population")`` (a typed
+result with the mean field's field names). Public interface of the package (SI units):
 
 * :func:`analyse` ``(p) -> dict`` -- what ``mc_stability --theory population --json`` prints;
 * :func:`steady_states`, :func:`stability`, :func:`integrate` (-> :class:`Trajectory`),
