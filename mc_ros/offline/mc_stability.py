@@ -2,10 +2,13 @@
 Appendices A-D). Also ``python -m mc_ros.offline.mc_stability`` and
 ``ros2 run mc_ros mc_stability``.
 
-``--theory meanfield`` (the default) is the paper's mean-field ODE; ``--theory population``
-the population model (:mod:`mc_ros.core.population`, docs/population.md), whose JSON is
-:func:`mc_ros.core.population.analyse`'s document plus, on request, ``hopf_v_u`` [m/s],
-``hopf_N_c`` with the ranges searched (``--boundaries``) and ``trajectory`` (``--integrate``).
+``--theory NAME`` picks a theory of the registry (:mod:`mc_ros.core.theory`): ``meanfield``
+(the default) is the paper's mean-field ODE, ``population`` the population model
+(:mod:`mc_ros.core.population`, docs/population.md). The JSON is the theory's
+:meth:`~mc_ros.core.theory.TheoryResult.to_json` plus, on request and where the theory offers
+them, its boundaries (``--boundaries``: ``boundaries`` for the mean field; ``hopf_v_u`` [m/s],
+``hopf_N_c`` with the ranges searched for the population model) and ``trajectory``
+(``--integrate``).
 
 Parameters are given as ``-p name=value`` (or plain ``name=value``) in SI units on top of
 the defaults or a ``--params-file`` (a ROS 2 parameter YAML file or a preset name from config/).
@@ -17,9 +20,7 @@ import argparse
 import json
 import math
 import sys
-from typing import TextIO
 
-from mc_ros.core import model
 from mc_ros.core.params import PARAM_SPECS, ParameterError, Params, list_presets, load_params
 from mc_ros.core.theory import Capability, Theory, get_theory, theory_names
 from mc_ros.util.cli import console_main
@@ -83,13 +84,6 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def result_json(p: Params, res: model.StabilityResult) -> dict:
-    """The JSON object of ``mc_stability --json`` (without the optional parts): the mean-field
-    theory's :meth:`~mc_ros.core.theory.TheoryResult.to_json` at ``p`` (``res`` is
-    recomputed by the theory)."""
-    return get_theory("meanfield").analyse(p).to_json()
-
-
 def theory_json(theory: Theory, p: Params, args: argparse.Namespace) -> dict:
     """``mc_stability --theory NAME``'s object: the theory's result at ``p`` plus, as asked
     and offered (:attr:`~mc_ros.core.theory.Theory.capabilities`), its boundaries
@@ -109,21 +103,6 @@ def theory_json(theory: Theory, p: Params, args: argparse.Namespace) -> dict:
     if args.integrate and res.ok and theory.supports(Capability.INTEGRATE):
         res = res.with_trajectory(theory.integrate(p, law=args.force_velocity, method=args.method))
     return res.to_json()
-
-
-def population_json(p: Params, args: argparse.Namespace) -> dict:
-    """``mc_stability --theory population``'s object (:func:`theory_json`)."""
-    return theory_json(get_theory("population"), p, args)
-
-
-def print_table(out: dict, stream: TextIO = sys.stdout, theory: str = "meanfield") -> None:
-    """``out`` (a theory's JSON object) as the theory's text table."""
-    stream.write(get_theory(theory).table(out))
-
-
-def print_population_table(out: dict, stream: TextIO = sys.stdout) -> None:
-    """The population model's result as a table (``mc_stability --theory population``)."""
-    print_table(out, stream, "population")
 
 
 @console_main("mc_stability")
