@@ -426,12 +426,22 @@ def _default_plane(tmp_path: Path, common: list[str]) -> Path:
     return tmp_path / "c"
 
 
-@pytest.mark.parametrize(
-    "name", ["mc_stability", "mc_phase_diagram", "mc_simulate", "mc_analyze", "mc_sweep"]
-)
-def test_parameter_options_in_help(name, tmp_path):
-    """One convention in every offline tool's --help: -p/--param NAME=VALUE, --params-file."""
-    text = _stdout(name, ["--help"], tmp_path)
+PARSERS = {
+    "mc_stability": "mc_ros.offline.mc_stability",
+    "mc_phase_diagram": "mc_ros.offline.mc_phase_diagram",
+    "mc_simulate": "mc_ros.offline.mc_simulate",
+    "mc_analyze": "mc_ros.offline.mc_analyze",
+    "mc_sweep": "mc_ros.offline.sweep.mc_sweep",
+}
+
+
+@pytest.mark.parametrize("name", sorted(PARSERS))
+def test_parameter_options_in_help(name):
+    """One convention in every offline tool's --help: -p/--param NAME=VALUE, --params-file;
+    the help speaks of the product only."""
+    import importlib
+
+    text = importlib.import_module(PARSERS[name]).build_parser().format_help()
     assert "-p NAME=VALUE, --param NAME=VALUE" in text
     assert "--params-file PATH|PRESET" in text
     assert "issue" not in text.lower()
@@ -458,3 +468,22 @@ def test_closed_stdout_is_quiet(name, argv, tmp_path):
     proc.stdout.close()  # type: ignore[union-attr]
     _, err = proc.communicate(timeout=120)
     assert err == "" and proc.returncode == 141, (proc.returncode, err)
+
+
+def test_mc_analyze_help_names_all_its_predictions():
+    from mc_ros.offline.mc_analyze import build_parser
+
+    text = " ".join(build_parser().format_help().split())
+    assert "mean field" in text and "population model" in text and "ensemble" in text
+    assert "with the mean-field prediction" not in text
+
+
+def test_mc_sweep_plot_out_and_its_old_spelling():
+    """--plot-out PNG is the figure file of --plot; --figure (a figure name in
+    mc_phase_diagram) still works for mc_sweep, deprecated."""
+    from mc_ros.offline.sweep.mc_sweep import build_parser
+
+    ap = build_parser()
+    assert ap.parse_args(["--plot", "s.zarr", "--plot-out", "a.png"]).plot_out == "a.png"
+    assert ap.parse_args(["--plot", "s.zarr", "--figure", "a.png"]).plot_out == "a.png"
+    assert "deprecated" in ap.format_help()
