@@ -8,8 +8,21 @@ built-in type they refine (``ParameterError`` is a ``ValueError``):
 * :class:`mc_ros.core.params.ParameterError` -- a parameter, file or value is refused;
 * :class:`mc_ros.bag.BagError` / :class:`mc_ros.bag.RecordingError` -- a bag cannot be read
   or written;
+* :class:`mc_ros.bag.msgdefs.MessageDefinitionNotFound` -- a message type's definition is
+  not installed;
+* :class:`mc_ros.core.population.grid.PopulationError` -- the population model refuses a
+  point;
 * :class:`mc_ros.offline.analysis.RecordingInputError` -- a recording cannot be analysed;
-* ``SimulateError``, ``ReplayError`` -- command-line input of ``mc_simulate``, ``mc_replay``.
+* ``SimulateError``, ``SweepError``, ``SweepStoreError``, ``SchedulerError``, ``PlotError``,
+  ``ReplayError`` -- input of ``mc_simulate``, ``mc_sweep`` (its store, its Dask scheduler,
+  its maps) and ``mc_replay``;
+* :class:`mc_ros.ros.parameters.UnknownParameterError` -- a node parameter that does not
+  exist; :class:`mc_ros.ros.lifecycle.RosInitError` -- ROS cannot start;
+* :class:`mc_ros.sim.deadline.OverBudget` -- an integration ran past its wall-clock budget.
+
+Every command-line tool prints a McRosError as one line ``PROG: error: MESSAGE`` and exits
+with status 2 (:func:`mc_ros.util.cli.console_main`). ``test/test_errors.py`` checks that every
+exception class of every module derives from McRosError.
 """
 
 from __future__ import annotations
