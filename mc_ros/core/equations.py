@@ -132,7 +132,7 @@ def _field(d, law: str, exp_cap: float, stall_ramp: float, ops: _Ops):
         dn_c = k_on * (N_c - n_c) - k_off * n_c * exp(fabs(kappa_c * x_k) / F_b)
         return dx, v_m(y) + dx, dn_m, dn_c
 
-    if not bool(getattr(d, "compliant_substrate", False)):
+    if not bool(d.compliant_substrate):
         return field
     k_s = d.k_s
 

@@ -85,7 +85,7 @@ def jacobian(d: Dimensionless, fp: FixedPoint | None = None) -> np.ndarray:
     J[..., 2, 2] = -d.omega - E1
     J[..., 3, 0] = d.k_off * n * d.kappa_c / d.F_b * E2
     J[..., 3, 3] = -d.k_on - d.k_off * E2
-    if getattr(d, "compliant_substrate", False):
+    if d.compliant_substrate:
         _in_series(J, d, n, fp.x_c)
     return J
 
@@ -117,7 +117,7 @@ def jacobian_koff0(d: Dimensionless) -> np.ndarray:
     J[..., 1, 2] = -d.f_s
     J[..., 2, 1] = -m * d.kappa_m / d.f_d * E1
     J[..., 2, 2] = -d.omega - E1
-    if getattr(d, "compliant_substrate", False):  # n_c = N_c fixed: d(dx_c) = rho dV
+    if d.compliant_substrate:  # n_c = N_c fixed: d(dx_c) = rho dV
         with np.errstate(all="ignore"):
             rho = d.k_s / (d.k_s + d.N_c * d.kappa_c)
         J[..., 0, :] = np.asarray(rho)[..., None] * J[..., 0, :]

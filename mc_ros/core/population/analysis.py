@@ -65,7 +65,7 @@ def analyse(p: Params, resolution: float = 1.0) -> dict:
     apply ``error`` (why the phase is NFP), ``note`` (k_off = 0 at V = 0; a compliant
     substrate, which this model ignores). Never raises for bad model input."""
     out = _empty()
-    notes = [RIGID_NOTE] if getattr(p, "compliant_substrate", False) else []
+    notes = [RIGID_NOTE] if p.compliant_substrate else []
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # sparse solver notes; failures are caught
