@@ -21,7 +21,10 @@ import json
 import math
 import sys
 
+import numpy as np
+
 from mc_ros.core.params import PARAM_SPECS, ParameterError, Params, list_presets, load_params
+from mc_ros.core.theories.base import fmt
 from mc_ros.core.theory import Capability, Theory, get_theory, theory_names
 from mc_ros.util.cli import console_main
 from mc_ros.util.cli_types import OneLineParser, add_parameter_options, parameter_overrides
@@ -81,7 +84,76 @@ def build_parser() -> argparse.ArgumentParser:
         default="LSODA",
         help="scipy solver for --integrate (the piecewise law always uses RK45)",
     )
+    ap.add_argument(
+        "--noise",
+        action="store_true",
+        help="add the linear-noise approximation (population theory): std, cv, "
+        "correlation time and spectral peak of each read-out (docs/noise.md)",
+    )
+    ap.add_argument(
+        "--spectrum",
+        metavar="FILE.csv",
+        default=None,
+        help="with --noise (implied): write f [Hz] and the one-sided PSD of every read-out",
+    )
     return ap
+
+
+#: --spectrum: frequencies [Hz]
+SPECTRUM_HZ = (0.01, 100.0, 400)
+
+
+def add_noise(theory: Theory, p: Params, out: dict, spectrum: str | None) -> str | None:
+    """Add ``noise`` (each read-out's ``std``, ``cv``, ``correlation_time_s``,
+    ``psd_peak_hz``, ``psd_peak_q``; null with ``noise_note`` when not valid) to ``out``;
+    write the spectrum CSV if asked. Returns the reason when there are no numbers."""
+    if not theory.supports(Capability.NOISE):
+        print(f"mc_stability: {theory.name}: no {Capability.NOISE.label}", file=sys.stderr)
+        return None
+    res = theory.noise(p)
+    out["noise"] = res.to_json()
+    if not res.valid:
+        out["noise_note"] = res.reason
+        print(f"mc_stability: {theory.name}: no noise analysis: {res.reason}", file=sys.stderr)
+        return res.reason
+    if res.note:
+        out["noise_note"] = res.note
+    if spectrum is not None:
+        lo, hi, n = SPECTRUM_HZ
+        f = np.geomspace(lo, hi, int(n))
+        G = res.psd(f)
+        units = {k: (f"{r.unit}^2/Hz" if r.unit else "1/Hz") for k, r in res.readouts.items()}
+        header = ",".join(["f [Hz]"] + [f"{k} [{units[k]}]" for k in G])
+        try:
+            np.savetxt(
+                spectrum,
+                np.column_stack([f, *G.values()]),
+                delimiter=",",
+                header=header,
+                comments="",
+                fmt="%.8g",
+            )
+        except OSError as exc:
+            raise ParameterError(f"--spectrum {spectrum}: {exc.strerror or exc}") from None
+    return None
+
+
+def noise_table(doc: dict) -> str:
+    """The ``noise`` member as text lines."""
+    if doc.get("noise") is None:
+        return f"  noise: none ({doc.get('noise_note', 'not computed')})\n"
+    lines = [
+        "  noise (linear-noise approximation; one-sided PSD)",
+        f"    {'read-out':<23}{'std':>13}{'cv':>11}{'tau [s]':>11}{'peak [Hz]':>11}{'Q':>11}",
+    ]
+    for k, r in doc["noise"].items():
+        lines.append(
+            f"    {k:<23}{fmt(r['std']):>13} {fmt(r['cv']):>10} {fmt(r['correlation_time_s']):>10}"
+            f" {fmt(r['psd_peak_hz']):>10} {fmt(r['psd_peak_q']):>10}"
+        )
+    if doc.get("noise_note"):
+        lines.append(f"  noise note: {doc['noise_note']}")
+    return "".join(line + "\n" for line in lines)
 
 
 def theory_json(theory: Theory, p: Params, args: argparse.Namespace) -> dict:
@@ -113,11 +185,16 @@ def main(argv: list[str] | None = None) -> int:
         raise ParameterError(f"--v-u-max = {args.v_u_max!r} must be > 0 m/s")
     theory = get_theory(args.theory)
     out = theory_json(theory, p, args)
+    noise = (args.noise or args.spectrum is not None) and theory.supports(Capability.NOISE)
+    if args.noise or args.spectrum is not None:
+        add_noise(theory, p, out, args.spectrum)
     if args.json:
         json.dump(out, sys.stdout, indent=2)
         sys.stdout.write("\n")
     else:
         sys.stdout.write(theory.table(out))
+        if noise:
+            sys.stdout.write(noise_table(out))
     return 0
 
 

@@ -61,6 +61,8 @@ class Capability(enum.Flag):
     PHASE_GRID = enum.auto()
     #: :meth:`Theory.integrate`: a classified trajectory of the theory's dynamics
     INTEGRATE = enum.auto()
+    #: :meth:`Theory.noise`: stationary fluctuations (linear-noise approximation)
+    NOISE = enum.auto()
 
     @property
     def label(self) -> str:
@@ -261,6 +263,13 @@ class Theory(ABC):
         ``frequency_hz``, ``amplitude_x_c`` [m], ...). ``law`` (force-velocity law) and
         ``method`` (scipy solver) apply where the theory has that choice."""
         raise self._refuse(Capability.INTEGRATE)
+
+    def noise(self, p: Params, *, duration_s: float | None = None) -> Any:
+        """Stationary fluctuations at ``p`` (N_m, N_c as counts): a result with ``valid``,
+        ``reason``, ``readouts`` (n_m, n_c, x_c, y, traction, substrate_displacement: ``std``,
+        ``cv``, ``correlation_time_s``, ``psd_peak_hz``, ``psd_peak_q``), ``psd(f_hz)`` and
+        ``to_json()``; ``duration_s`` adds the standard error of a mean over that time."""
+        raise self._refuse(Capability.NOISE)
 
     @abstractmethod
     def table(self, doc: Mapping[str, Any]) -> str:

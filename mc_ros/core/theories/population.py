@@ -54,6 +54,7 @@ class PopulationTheory(Theory):
         | Capability.BOUNDARIES
         | Capability.PHASE_GRID
         | Capability.INTEGRATE
+        | Capability.NOISE
     )
     grid_parameters = frozenset({"N_c", "v_u"})
     default_grid_points = 12
@@ -118,6 +119,13 @@ class PopulationTheory(Theory):
         t = population.integrate(p, T_END, resolution=RESOLUTION).to_json()
         t["period_s"] = 1.0 / t["frequency_hz"] if t.get("frequency_hz") else None
         return t
+
+    def noise(self, p: Params, *, duration_s: float | None = None) -> Any:
+        """:func:`mc_ros.core.population.noise.noise_analysis` (docs/noise.md): the
+        linear-noise approximation about the stable steady state."""
+        from mc_ros.core.population.noise import noise_analysis
+
+        return noise_analysis(p, duration_s=duration_s)
 
     def table(self, doc: Mapping[str, Any]) -> str:
         lines = [
