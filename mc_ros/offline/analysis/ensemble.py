@@ -143,6 +143,12 @@ def _one_run(p: Params, seed: int, n: int, dt: float, rule, budget_s: float) -> 
     obs = observe(
         rec, b["start"], b["end"], b["parameters"], rule, transient_s=tr, last=len(bounds) == 1
     )
+    return run_of(obs, seed)
+
+
+def run_of(obs, seed: int) -> _Run:
+    """One run's values (mean n_m, n_c, traction, slips per second) and class, from its
+    :class:`~mc_ros.offline.analysis.observe.Observation` (or a segment observed alike)."""
     values = {
         q: (obs.stats[q].mean if q in obs.stats else None) for q in ("n_m", "n_c", "traction")
     }
@@ -191,20 +197,26 @@ def predict_stochastic(
         "wall_time_s": wall,
         "budget_s": share_s,
     }
-    for q in QUANTITIES:
-        out[q] = _spread([r.values[q] for r in done])
-    classes: dict[str, int] = {}
-    for r in done:
-        key = str(r.cls) if r.cls is not None else "null"
-        classes[key] = classes.get(key, 0) + 1
-    out["classes"] = dict(sorted(classes.items(), key=lambda kv: -kv[1]))
-    out["majority_class"] = next(iter(out["classes"]), None)
+    out.update(summarise_runs(done))
     if not out["complete"]:
         budget.exhausted = True
         out["note"] = (
             f"budget ran out: {len(done)} of {len(seeds)} runs finished in "
             f"{wall:.2f} s (--ensemble-budget)"
         )
+    return out
+
+
+def summarise_runs(done: list[_Run]) -> dict[str, Any]:
+    """The ensemble's members of ``predicted_stochastic`` from its finished runs: the spread
+    of each of :data:`QUANTITIES`, ``classes`` (class -> runs) and ``majority_class``."""
+    out: dict[str, Any] = {q: _spread([r.values[q] for r in done]) for q in QUANTITIES}
+    classes: dict[str, int] = {}
+    for r in done:
+        key = str(r.cls) if r.cls is not None else "null"
+        classes[key] = classes.get(key, 0) + 1
+    out["classes"] = dict(sorted(classes.items(), key=lambda kv: -kv[1]))
+    out["majority_class"] = next(iter(out["classes"]), None)
     return out
 
 
@@ -265,7 +277,8 @@ def agreement_stochastic(seg, pred: dict | None) -> tuple[bool | None, dict]:
         return None, {"class": None, "frequency": None, "expected": expected, "note": why}
     obs = _observed_values(seg)
     compared = [q for q in QUANTITIES if obs[q] is not None and pred.get(q) and pred[q]["n"] >= 2]
-    level = 1 - FALSE_DISAGREEMENT / max(1, len(compared))
+    # Bonferroni over the quantities and the class check
+    level = 1 - FALSE_DISAGREEMENT / (len(compared) + 1)
     checks: dict[str, dict] = {}
     # a slip frequency is a count over the analysed time: not resolved finer than one slip
     counted = pred["duration_s"] - pred["transient_s"]
@@ -279,7 +292,8 @@ def agreement_stochastic(seg, pred: dict | None) -> tuple[bool | None, dict]:
             lo = max(lo, 0.0)
         ok = bool(lo - 1e-12 * abs(lo) <= value <= hi + 1e-12 * abs(hi))
         checks[q] = {"observed": value, "interval": [lo, hi], "ok": ok}
-    cls_ok = str(seg.observed_class) in pred["classes"]
+    class_p = class_p_value(str(seg.observed_class), pred["classes"])
+    cls_ok = class_p > 1 - level
     freq = checks.get("slip_frequency_hz", {}).get("ok")
     agrees = cls_ok and all(c["ok"] for c in checks.values())
     note = _note(seg, pred, cls_ok, checks, level)
@@ -288,9 +302,23 @@ def agreement_stochastic(seg, pred: dict | None) -> tuple[bool | None, dict]:
         "frequency": freq,
         "expected": expected,
         "quantities": checks,
+        "class_p_value": class_p,
+        "class_runs": pred["classes"].get(str(seg.observed_class), 0),
         "level": level,
         "note": note,
     }
+
+
+def class_p_value(observed: str, classes: dict[str, int]) -> float:
+    """Conformal p-value of the observed class among the runs' ``classes`` (class -> runs):
+    the recording and the n runs are exchangeable under the null, each scored by how many of
+    the n + 1 share its class; p = the fraction of the n + 1 scoring as low as the
+    recording. Exact for any class distribution; at least 1 / (n + 1)."""
+    counts = dict(classes)
+    counts[observed] = counts.get(observed, 0) + 1
+    total = sum(counts.values())
+    own = counts[observed]
+    return sum(c for c in counts.values() if c <= own) / total
 
 
 def _note(seg, pred: dict, cls_ok: bool, checks: dict, level: float) -> str:
@@ -304,6 +332,8 @@ def _note(seg, pred: dict, cls_ok: bool, checks: dict, level: float) -> str:
         else f"observed {cls}, but the {k} kernel runs gave "
         + ", ".join(f"{c} ({m})" for c, m in pred["classes"].items())
     )
+    if cls_ok and not got:
+        head += f" (an unseen class is not significant with {k} runs: p >= 1/{k + 1})"
     bad = [q for q, c in checks.items() if not c["ok"]]
     parts = []
     for q, c in checks.items():

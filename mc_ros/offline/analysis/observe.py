@@ -22,7 +22,7 @@ from mc_ros.offline.analysis.inputs import ROLES, Recording
 from mc_ros.offline.analysis.signals import SignalStats, signal_stats
 from mc_ros.offline.analysis.slips import Slips
 
-__all__ = ["Observation", "observe", "segment_bounds", "transient_duration"]
+__all__ = ["Observation", "observe", "segment_bounds", "transient_duration", "slowest_rate"]
 
 
 def segment_bounds(rec: Recording) -> list[dict]:
@@ -64,12 +64,27 @@ def segment_bounds(rec: Recording) -> list[dict]:
     return segs
 
 
-def transient_duration(rule: Rule, length: float, pred: dict | None) -> float:
-    """Seconds discarded at the start of a segment of ``length`` seconds."""
+def slowest_rate(population: dict | None) -> float | None:
+    """The population model's slowest relaxation rate [1/s]: -Re of its rightmost eigenvalue
+    at a stable steady state (phase S or SS), else None."""
+    if not population or str(population.get("phase")) not in ("S", "SS"):
+        return None
+    re = [float(e[0]) for e in population.get("eigenvalues") or []]
+    top = max(re, default=0.0)
+    return -top if top < 0 else None
+
+
+def transient_duration(
+    rule: Rule, length: float, pred: dict | None, population: dict | None = None
+) -> float:
+    """Seconds discarded at the start of a segment of ``length`` seconds: ``rule.transient``
+    if fixed, else 3 / the slowest relaxation rate -- of the population model
+    (``population``, its ``predicted_population``) at a stable steady state, else of the
+    mean-field ``pred`` -- within [``transient_min_s``, ``transient_max_fraction`` x length]."""
     cap = rule.transient_max_fraction * length
     if rule.transient != "auto":
         return float(min(float(rule.transient), length))
-    slow = (pred or {}).get("slowest_rate_per_s")
+    slow = slowest_rate(population) or (pred or {}).get("slowest_rate_per_s")
     if slow:
         t = rule.transient_factor / slow
     else:

@@ -44,16 +44,12 @@ __all__ = [
 #: the registry name of the population theory, and the package its grids are keyed by
 THEORY = "population"
 MODULE = "mc_ros.core.population"
-#: The population theory's deviation from the stochastic kernel at s = 1 (N_m = 100, the
-#: node's scale), relative, per quantity: the largest |deviation| + 2 standard errors of
-#: the kernel-vs-theory comparison at s = 1 (Table 1 at N_c = 10, v_u = v0: traction
-#: +16.4 +- 1.7 %, n_m -7.0 +- 0.4 %, n_c +2.8 +- 2.1 %; slow motors at N_c = 10,
-#: v_u = 0.5 um/s: traction +12.4 +- 1.8 %, n_m +3.6 +- 1.7 %, n_c +1.7 +- 3.6 %; the
-#: population model's validation, docs/population.md). Re-measured by
-#: ``python bench/bench_load_and_fail.py --population`` once the theory is installed.
-S1_DEVIATION = {"traction": 0.20, "n_m": 0.08, "n_c": 0.09}
-#: standard errors of the observed mean allowed on top of S1_DEVIATION
-SE_FACTOR = 3.0
+#: The population theory's finite-size bias at s = 1 (N_m = 100, the node's scale), relative,
+#: per quantity: the largest |kernel mean / theory - 1| + 2 standard errors measured with
+#: 24 kernel sessions of 30 s (bench/bench_power.py's true rows): Table 1 at N_c = 10,
+#: v_u = v0: traction -14.2 +- 0.4 %, n_m -7.3 +- 0.1 %, n_c +0.0 +- 0.6 %; the node's
+#: default: traction +0.1 +- 1.7 %, n_m -1.2 +- 0.2 %, n_c +1.2 +- 1.5 %.
+S1_DEVIATION = {"traction": 0.15, "n_m": 0.076, "n_c": 0.042}
 
 
 def available() -> tuple[bool, str]:
@@ -82,17 +78,33 @@ def predict_population(p: Params) -> tuple[dict | None, str | None]:
     return dict(res["ok"]), None
 
 
-def expected_population_classes(phase: str | None) -> list[ObservedClass]:
-    """Observed classes that agree with a population phase: at a stable steady state the
-    finite-N system is steady, fluctuates about it or loads and fails (noise-driven); at an
-    unstable one it cycles; without a steady state it runs away."""
+#: load_and_fail is consistent with a stable steady state only with few bound clutches:
+#: the theory's n_c at most this (measured with the kernel, docs/analysis.md "Class table":
+#: load_and_fail in 120/120 30 s sessions at n_c0 = 2.1-3.7, in 0/120 at n_c0 = 9.0-10.9)
+LOAD_AND_FAIL_MAX_N_C = 4.0
+#: the population verdict's family-wise false-alarm rate, and the class check's share of it
+FAMILY_ALPHA = 0.05
+CLASS_ALPHA = 0.01
+
+
+def expected_population_classes(
+    phase: str | None, n_c0: float | None = None
+) -> list[ObservedClass]:
+    """Observed classes that agree with a population phase (docs/analysis.md, "Class
+    table"): at a stable steady state the finite-N system is steady or fluctuates about it,
+    and with few bound clutches (the theory's n_c ``n_c0`` <= :data:`LOAD_AND_FAIL_MAX_N_C`)
+    it may load and fail (noise-driven); at a stable spiral the fluctuations may also ring
+    (decaying_oscillation); at an unstable one it cycles; without a steady state it runs away.
+    """
     O = ObservedClass
+    few = n_c0 is None or n_c0 <= LOAD_AND_FAIL_MAX_N_C
+    lf = [O.LOAD_AND_FAIL] if few else []
     if phase == Phase.S:
-        return [O.STEADY, O.NOISY_STEADY, O.LOAD_AND_FAIL]
+        return [O.STEADY, O.NOISY_STEADY, *lf]
     if phase == Phase.SS:
-        return [O.STEADY, O.NOISY_STEADY, O.DECAYING_OSCILLATION, O.LOAD_AND_FAIL]
+        return [O.STEADY, O.NOISY_STEADY, O.DECAYING_OSCILLATION, *lf]
     if phase in (Phase.US, Phase.U):
-        return [O.SUSTAINED_OSCILLATION, O.LOAD_AND_FAIL]
+        return [O.SUSTAINED_OSCILLATION, *lf]
     if phase == Phase.NFP:
         return [O.RUNAWAY]
     return []
@@ -106,23 +118,142 @@ def batch_se(values: np.ndarray | None, batches: int = 10) -> float | None:
     return float(np.std(m, ddof=1) / math.sqrt(batches))
 
 
-def _standard_errors(seg, ensemble: dict | None) -> dict[str, float | None]:
-    """SE of the segment's mean of each quantity: the per-run spread of the ensemble (runs as
-    long as the segment), else batch means of the segment's own samples."""
-    out: dict[str, float | None] = {}
-    for q in S1_DEVIATION:
-        spread = (ensemble or {}).get(q)
-        if spread and spread.get("std") is not None and spread["n"] >= 2:
-            out[q] = float(spread["std"])
-        else:
-            out[q] = batch_se(seg.data.get(q) if seg.data else None)
+def _analysed_duration(seg) -> float:
+    return max(0.0, float(seg.end - seg.analysed_from))
+
+
+def attach_noise(seg, pred: dict | None) -> dict | None:
+    """``pred`` with ``noise`` (the LNA at the segment's parameters and analysed duration,
+    :func:`~mc_ros.offline.analysis.fluctuations.predict_noise`) and, when null,
+    ``noise_note`` (why)."""
+    if pred is None:
+        return None
+    from mc_ros.offline.analysis.fluctuations import predict_noise
+
+    out = dict(pred)
+    if str(pred.get("phase")) not in (Phase.S, Phase.SS):
+        out["noise"] = None
+        out["noise_note"] = (
+            f"no linear-noise approximation at phase {pred.get('phase')}: it needs a "
+            "stable steady state (none here, or a limit cycle)"
+        )
+        return out
+    dur = _analysed_duration(seg)
+    noise, why = predict_noise(Params.from_mapping(seg.parameters, ignore=()), dur or 1.0)
+    out["noise"] = noise
+    if noise is None:
+        out["noise_note"] = why
     return out
 
 
+def _standard_errors(seg, pred: dict) -> dict[str, tuple[float | None, str]]:
+    """(SE of the segment's mean, its source) per quantity: the LNA's standard error of a
+    mean over the analysed duration, else batch means of the segment's own samples."""
+    noise = (pred.get("noise") or {}).get("readouts") or {}
+    out: dict[str, tuple[float | None, str]] = {}
+    for q in S1_DEVIATION:
+        se = (noise.get(q) or {}).get("se_of_mean")
+        if se:
+            out[q] = (float(se), "lna")
+        else:
+            out[q] = (batch_se(seg.data.get(q) if seg.data else None), "batch_means")
+    return out
+
+
+def _p_normal(z: float) -> float:
+    return float(math.erfc(abs(z) / math.sqrt(2)))
+
+
+def _mean_tests(seg, pred: dict) -> dict[str, dict]:
+    """The means of traction, n_m, n_c against the stable steady state: z = (|observed -
+    predicted| - allowance) / SE, allowance = the finite-size bias at the segment's scale
+    (:func:`bias_allowance`), SE the standard error of the mean; two-sided normal p."""
+    fp = pred.get("fixed_point") or {}
+    se = _standard_errors(seg, pred)
+    out: dict[str, dict] = {}
+    for q, rel in bias_allowance(seg.parameters).items():
+        st = seg.stats.get(q)
+        want = fp.get(q)
+        if st is None or st.mean is None or want is None:
+            continue
+        s_q, source = se[q]
+        allow = rel * abs(want)
+        excess = max(0.0, abs(st.mean - want) - allow)
+        z = excess / s_q if s_q else (math.inf if excess > 0 else 0.0)
+        out[q] = {
+            "observed": st.mean,
+            "predicted": want,
+            "allowance": allow,
+            "standard_error": s_q,
+            "standard_error_source": source,
+            "tolerance": allow + 3.0 * (s_q or 0.0),
+            "z": z,
+            "p_value": _p_normal(z) if math.isfinite(z) else 0.0,
+        }
+    return out
+
+
+def bias_allowance(parameters: dict[str, float]) -> dict[str, float]:
+    """The population theory's finite-size bias allowed for, relative, per quantity:
+    :data:`S1_DEVIATION` (measured at the node's scale, s = N_m / 100 = 1) divided by the
+    square root of the segment's scale s = N_m / 100 (the kernel's traction deviates by
+    -13.4, -9.2, -6.7 % at s = 1, 2, 4 at Table 1, N_c = 10: about 1 / sqrt(s);
+    docs/analysis.md)."""
+    s = max(float(parameters.get("N_m", 100.0)) / 100.0, 1.0)
+    return {q: d / math.sqrt(s) for q, d in S1_DEVIATION.items()}
+
+
+def _fluctuation_tests(seg, pred: dict) -> dict[str, dict]:
+    """The observed standard deviations of traction, n_m, n_c against the LNA's, and the
+    traction's Welch spectrum against the LNA's S(f) in bands (empty without the LNA)."""
+    from mc_ros.offline.analysis.fluctuations import lna_psd, noise_result
+    from mc_ros.offline.analysis.spectral_tests import spectrum_test, std_test
+
+    if not pred.get("noise"):
+        return {}
+    dur = _analysed_duration(seg) or 1.0
+    p = Params.from_mapping(seg.parameters, ignore=())
+    res, _ = noise_result(p, dur)
+    if res is None or not seg.data:
+        return {}
+    out: dict[str, dict] = {}
+    t = seg.data.get("t")
+    for q in S1_DEVIATION:
+        x = seg.data.get(q)
+        if x is None or t is None or x.size != t.size or x.size < 64:
+            continue
+        r = std_test(t, x, res, q, lambda f, q=q: lna_psd(p, dur, f, q))
+        if r is not None:
+            out[f"std_{q}"] = r
+    x = seg.data.get("traction")
+    if x is not None and t is not None and x.size == t.size and x.size >= 256:
+        r = spectrum_test(t, x, lambda f: lna_psd(p, dur, f, "traction"))
+        if r is not None:
+            out["spectrum_traction"] = r
+    return out
+
+
+def holm(p_values: dict[str, float], alpha: float) -> dict[str, bool]:
+    """Holm's step-down procedure: which hypotheses are rejected at family-wise ``alpha``."""
+    order = sorted(p_values, key=lambda k: p_values[k])
+    m = len(order)
+    rejected: dict[str, bool] = {k: False for k in order}
+    for i, k in enumerate(order):
+        if p_values[k] <= alpha / (m - i):
+            rejected[k] = True
+        else:
+            break
+    return rejected
+
+
 def agreement_population(
-    seg, pred: dict | None, problem: str | None, ensemble: dict | None
+    seg, pred: dict | None, problem: str | None, ensemble: dict | None = None
 ) -> tuple[bool | None, dict]:
-    """(agrees_population, agreement_population) of a segment (see the module docstring)."""
+    """(agrees_population, agreement_population) of a segment (docs/analysis.md): the class
+    check (:func:`expected_population_classes`, charged :data:`CLASS_ALPHA`) and, at a stable
+    steady state, the tests of the means, standard deviations and spectrum, combined by Holm
+    at :data:`FAMILY_ALPHA` - :data:`CLASS_ALPHA`. ``ensemble`` is not used (kept for
+    callers)."""
     if pred is None:
         return None, {
             "class": None,
@@ -130,7 +261,8 @@ def agreement_population(
             "expected": None,
             "note": problem or "no population prediction",
         }
-    expected = expected_population_classes(pred.get("phase"))
+    n_c0 = (pred.get("fixed_point") or {}).get("n_c")
+    expected = expected_population_classes(pred.get("phase"), n_c0)
     if seg.observed_class is None:
         return None, {
             "class": None,
@@ -139,39 +271,32 @@ def agreement_population(
             "note": "not classified",
         }
     cls_ok = seg.observed_class in expected
-    means = _means(seg, pred, ensemble) if pred.get("phase") in (Phase.S, Phase.SS) else {}
-    agrees = bool(cls_ok and all(m["ok"] for m in means.values()))
+    stable = pred.get("phase") in (Phase.S, Phase.SS)
+    means = _mean_tests(seg, pred) if stable else {}
+    tests = {f"mean_{q}": m for q, m in means.items()}
+    tests.update(_fluctuation_tests(seg, pred) if stable else {})
+    alpha = FAMILY_ALPHA - CLASS_ALPHA
+    rejected = holm({k: float(v["p_value"]) for k, v in tests.items()}, alpha)
+    for k, v in tests.items():
+        v["ok"] = not rejected[k]
+    for q, m in means.items():
+        m["ok"] = tests[f"mean_{q}"]["ok"]
+    agrees = bool(cls_ok and all(v["ok"] for v in tests.values()))
     return agrees, {
         "class": cls_ok,
         "frequency": None,
         "expected": expected,
         "means": means,
-        "note": _note(seg, pred, cls_ok, means),
+        "tests": tests,
+        "family_alpha": FAMILY_ALPHA,
+        "class_alpha": CLASS_ALPHA,
+        "note": _note(seg, pred, cls_ok, means, tests, expected),
     }
 
 
-def _means(seg, pred: dict, ensemble: dict | None) -> dict[str, dict]:
-    """Observed mean against the stable steady state, per quantity, with its tolerance."""
-    fp = pred.get("fixed_point") or {}
-    se = _standard_errors(seg, ensemble)
-    out: dict[str, dict] = {}
-    for q, rel in S1_DEVIATION.items():
-        st = seg.stats.get(q)
-        want = fp.get(q)
-        if st is None or st.mean is None or want is None:
-            continue
-        tol = rel * abs(want) + SE_FACTOR * (se[q] or 0.0)
-        out[q] = {
-            "observed": st.mean,
-            "predicted": want,
-            "tolerance": tol,
-            "standard_error": se[q],
-            "ok": bool(abs(st.mean - want) <= tol),
-        }
-    return out
-
-
-def _note(seg, pred: dict, cls_ok: bool, means: dict) -> str:
+def _note(
+    seg, pred: dict, cls_ok: bool, means: dict, tests: dict, expected: list[ObservedClass]
+) -> str:
     """One sentence: what was compared, and why it agrees or not."""
     phase = pred.get("phase")
     names: dict[str, str] = {
@@ -181,28 +306,30 @@ def _note(seg, pred: dict, cls_ok: bool, means: dict) -> str:
         Phase.U: "unstable steady state",
         Phase.NFP: "no steady state",
     }
-    head = f"population theory: {names.get(str(phase), phase)}"
-    parts = [head]
+    parts = [f"population theory: {names.get(str(phase), phase)}"]
     tr = means.get("traction")
     if tr:
         rel = tr["observed"] / tr["predicted"] - 1 if tr["predicted"] else math.nan
+        se = tr["standard_error"]
         parts.append(
             f"traction {tr['predicted'] * 1e12:.3g} pN, observed mean "
-            f"{tr['observed'] * 1e12:.3g} pN ({100 * rel:+.0f} %, tolerance "
-            f"{tr['tolerance'] * 1e12:.2g} pN)"
+            f"{tr['observed'] * 1e12:.3g} pN ({100 * rel:+.0f} %; bias allowance "
+            f"{tr['allowance'] * 1e12:.2g} pN, SE {se * 1e12 if se else math.nan:.2g} pN "
+            f"from {tr['standard_error_source']})"
         )
-    bad = [q for q, m in means.items() if not m["ok"]]
+    bad = [k for k, v in tests.items() if not v["ok"]]
     if bad:
         parts.append(
-            f"{', '.join(bad)} outside the tolerance (the theory's s = 1 deviation "
-            "plus 3 standard errors)"
+            f"rejected at a family-wise {100 * FAMILY_ALPHA:g} % (Holm): "
+            + ", ".join(f"{k} (p = {tests[k]['p_value']:.2g})" for k in bad)
         )
+    elif tests:
+        parts.append(f"{len(tests)} tests pass at a family-wise {100 * FAMILY_ALPHA:g} % (Holm)")
+    if not pred.get("noise") and phase in (Phase.S, Phase.SS):
+        parts.append(f"fluctuations not tested ({pred.get('noise_note') or 'no LNA'})")
     cls = seg.observed_class
     if not cls_ok:
-        parts.append(
-            f"observed {cls}, the phase allows "
-            f"{' or '.join(expected_population_classes(phase)) or 'nothing'}"
-        )
+        parts.append(f"observed {cls}, the phase allows {' or '.join(expected) or 'nothing'}")
     elif cls == ObservedClass.LOAD_AND_FAIL and phase in (Phase.S, Phase.SS):
         f = seg.slips.frequency_hz if seg.slips is not None else None
         nc = seg.parameters.get("N_c")

@@ -297,10 +297,21 @@ def _stochastic(
 
 def _population_theory(seg: Segment, p: Params) -> None:
     """The segment's population-theory prediction and its agreement."""
-    seg.predicted_population, problem = _population.predict_population(p)
+    pred, problem = _population.predict_population(p)
+    seg.predicted_population = _population.attach_noise(seg, pred)
     seg.agrees_population, seg.agreement_population = _population.agreement_population(
         seg, seg.predicted_population, problem, seg.predicted_stochastic
     )
+
+
+def _transient_population(rec: Recording, p: Params, rule: Rule, predict_: bool) -> dict | None:
+    """The population prediction the automatic transient is taken from: for a recording of
+    the stochastic kernel or of an unknown source (the population model is the kernel's
+    large-N limit); None for a recording of the mean-field ODE (its own slowest rate
+    applies) or without predictions."""
+    if not predict_ or rec.model == "meanfield" or rule.transient != "auto":
+        return None
+    return _population.predict_population(p)[0]
 
 
 def _segments(
@@ -312,7 +323,7 @@ def _segments(
         p = Params.from_mapping(b["parameters"], ignore=())
         pred = predict(p, limit_cycle=False) if predict_ else None
         length = b["end"] - b["start"]
-        tr = transient_duration(rule, length, pred)
+        tr = transient_duration(rule, length, pred, _transient_population(rec, p, rule, predict_))
         last = i == len(bounds) - 1
         obs = observe(rec, b["start"], b["end"], b["parameters"], rule, transient_s=tr, last=last)
         cls, ev, n = obs.observed_class, obs.evidence, obs.samples

@@ -1,0 +1,133 @@
+"""The population model's fluctuations for a segment: the linear-noise approximation (LNA)
+of :mod:`mc_ros.core.population.noise` at the segment's parameters and analysed duration
+(``predicted_population.noise``, docs/analysis.md), and the sampling laws the population
+verdict tests the observed statistics with.
+
+:func:`predict_noise` wraps ``noise_analysis``: never raises (an unstable point, V = 0, a
+limit cycle, a missing module: ``None`` and the reason), cached per parameter set and
+duration. :func:`variance_se` is the standard error of a sample variance of a Gaussian
+stationary series from its spectrum; :func:`band_dof` the degrees of freedom of a band
+average of the Welch spectrum.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import Any
+
+import numpy as np
+
+from mc_ros.core.params import Params
+
+__all__ = ["predict_noise", "noise_result", "lna_psd", "variance_se", "band_dof", "READOUTS"]
+
+#: the read-outs the verdict compares (the LNA has also x_c, y, substrate_displacement)
+READOUTS = ("traction", "n_m", "n_c")
+_MISSING = "the linear-noise approximation (mc_ros.core.population.noise) is not installed"
+
+
+@functools.lru_cache(maxsize=128)
+def _cached(key: tuple) -> tuple[Any, str | None]:
+    try:
+        from mc_ros.core.population.noise import noise_analysis
+    except ImportError:
+        return None, _MISSING
+    p = Params.from_mapping(dict(key), ignore=())
+    try:
+        res = noise_analysis(p)
+    except Exception as exc:  # noqa: BLE001 - reported as the reason, never a traceback
+        return None, f"the linear-noise approximation failed here: {type(exc).__name__}: {exc}"
+    if not getattr(res, "valid", False):
+        return None, str(getattr(res, "reason", None) or "not valid at these parameters")
+    return res, None
+
+
+def noise_result(p: Params, duration_s: float) -> tuple[Any, str | None]:
+    """(the LNA's ``NoiseResult`` at ``p`` for a ``duration_s`` mean, or None; why not)."""
+    from mc_ros.offline.analysis.prediction import params_key
+
+    del duration_s  # the LNA is stationary: one result per parameter set
+    return _cached(params_key(p))
+
+
+#: frequencies [Hz] at which the LNA's spectrum is evaluated for the tests (each costs a
+#: sparse solve; the tests interpolate log S over log f between them)
+PSD_GRID_HZ = np.concatenate([[0.0], np.geomspace(0.005, 100.0, 40)])
+
+
+@functools.lru_cache(maxsize=128)
+def _psd_cached(key: tuple) -> dict[str, np.ndarray] | None:
+    res, _ = _cached(key)
+    if res is None:
+        return None
+    try:
+        return {k: np.asarray(v, dtype=float) for k, v in res.psd(PSD_GRID_HZ).items()}
+    except Exception:  # noqa: BLE001 - the fluctuation tests are then skipped
+        return None
+
+
+def lna_psd(p: Params, duration_s: float, f_hz: np.ndarray, readout: str) -> np.ndarray | None:
+    """The LNA's one-sided PSD of ``readout`` [unit^2/Hz] at ``f_hz`` (log-log interpolation
+    of :data:`PSD_GRID_HZ`, cached), or None."""
+    from mc_ros.offline.analysis.prediction import params_key
+
+    del duration_s  # stationary: the spectrum does not depend on it
+    grid = _psd_cached(params_key(p))
+    if grid is None or readout not in grid:
+        return None
+    S = np.maximum(grid[readout], 1e-300)
+    f = np.asarray(f_hz, dtype=float)
+    g = PSD_GRID_HZ
+    out = np.interp(np.log(np.maximum(f, g[1])), np.log(g[1:]), np.log(S[1:]))
+    out = np.exp(out)
+    out[f < g[1]] = S[0] + (S[1] - S[0]) * f[f < g[1]] / g[1]
+    return out
+
+
+def predict_noise(p: Params, duration_s: float) -> tuple[dict | None, str | None]:
+    """(``predicted_population.noise``, why null): for each read-out its ``mean``, ``std``,
+    ``cv``, ``correlation_time_s``, ``psd_peak_hz``, ``psd_peak_q`` and ``se_of_mean``
+    (the predicted standard error of a ``duration_s``-second mean); ``duration_s``."""
+    res, why = noise_result(p, duration_s)
+    if res is None:
+        return None, why
+    try:
+        readouts: dict[str, dict] = {}
+        for name, r in res.readouts.items():
+            readouts[name] = {
+                "mean": _f(r.mean),
+                "std": _f(r.std),
+                "cv": _f(r.cv),
+                "correlation_time_s": _f(r.correlation_time_s),
+                "psd_peak_hz": _f(r.psd_peak_hz),
+                "psd_peak_q": _f(r.psd_peak_q),
+                "se_of_mean": _f(r.se_of_mean(duration_s)),
+            }
+    except Exception as exc:  # noqa: BLE001
+        return None, f"the linear-noise approximation failed here: {type(exc).__name__}: {exc}"
+    return {"duration_s": float(duration_s), "readouts": readouts}, None
+
+
+def _f(v) -> float | None:
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def variance_se(f_hz: np.ndarray, psd: np.ndarray, duration_s: float) -> float:
+    """Standard error of the sample variance of a Gaussian stationary series of
+    ``duration_s`` seconds with one-sided spectrum ``psd`` [unit^2/Hz] on ``f_hz``:
+    Var(s^2) = (2 / T) int C(tau)^2 dtau = (1 / T) int_0^inf S(f)^2 df (Parseval)."""
+    return float(math.sqrt(np.trapezoid(psd**2, f_hz) / duration_s))
+
+
+def band_dof(n_segments: int, bins: int) -> float:
+    """Degrees of freedom of the average of ``bins`` adjacent Welch bins over
+    ``n_segments`` Hann segments with 50 % overlap: 2 per bin and segment, the overlap's
+    correlation (Welch 1967: rho^2 = 0.167 between neighbours for Hann) and the window's between
+    neighbouring bins (0.5 for Hann without zero padding) discounted."""
+    k = max(1, n_segments)
+    seg = 2 * k / (1 + 2 * 0.167 * (k - 1) / k)
+    return float(seg * bins / (1 + 2 * 0.5**2 * (bins - 1) / bins))
