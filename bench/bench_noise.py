@@ -79,6 +79,90 @@ def run_kernel(cache: Path, sizes: list[float], duration: float, names: list[str
             )
 
 
+def lna_bands(r, fs: float) -> dict[str, np.ndarray]:
+    """LNA band means of G(f) aliased by sampling at fs (folds -1, 0, +1), per read-out."""
+    out = {}
+    fb = np.concatenate([np.linspace(lo, hi, 5) for lo, hi in BANDS])
+    G = {k: np.zeros(fb.size) for k in ("traction", "n_m", "n_c")}
+    for ff in (fb, fs - fb, fs + fb):
+        g = r.psd(ff)
+        for k in G:
+            G[k] += g[k]
+    for k in G:
+        out[k] = G[k].reshape(len(BANDS), 5).mean(1)
+    return out
+
+
+def kernel_bands(v: np.ndarray, dt: float) -> tuple[np.ndarray, float | None]:
+    from scipy.signal import welch
+
+    f, G = welch(v - v.mean(), fs=1 / dt, nperseg=4096)
+    bands = np.array([G[(f >= lo) & (f <= hi)].mean() for lo, hi in BANDS])
+    sel = f >= 0.05
+    fp = float(f[sel][np.argmax(G[sel])])
+    return bands, fp
+
+
+def compare(cache: Path, sizes: list[float], duration: float, names: list[str]) -> None:
+    from mc_ros.core.population.noise import noise_analysis
+
+    rows, band_rows = [], []
+    for name in names:
+        p = points()[name]
+        t0 = time.process_time()
+        r = noise_analysis(p)
+        cpu = time.process_time() - t0
+        if not r.valid:
+            print(f"  {name}: LNA not valid: {r.reason}")
+            continue
+        lb = None
+        for s in sizes:
+            f = cache / f"{name}_s{s:g}_T{duration:g}.npz"
+            if not f.exists():
+                continue
+            d = np.load(f)
+            dt = float(d["dt"])
+            if lb is None:
+                lb = lna_bands(r, 1 / dt)
+            cells = []
+            for k in ("traction", "n_m", "n_c"):
+                v = d[k] / (1 if k in ("x_c", "y") else s)
+                cv_k = v.std() / abs(v.mean())
+                cv_l = r.readouts[k].cv * (1 / math.sqrt(s))
+                cells.append(f"{cv_k:.3g} / {cv_l:.3g} ({100 * (cv_k / cv_l - 1):+.0f} %)")
+                if k == "traction":
+                    kb, kp = kernel_bands(v, dt)
+                    ratio = kb / (lb[k] / s)
+                    band_rows.append(
+                        f"| {name} | {s:g} | "
+                        + " | ".join(f"{x:.2f}" for x in ratio)
+                        + f" | {kp:.2f} | {r.readouts[k].psd_peak_hz or float('nan'):.2f} "
+                        f"(Q {r.readouts[k].psd_peak_q or float('nan'):.2f}) |"
+                    )
+            rows.append(f"| {name} | {s:g} | " + " | ".join(cells) + f" | {cpu:.2f} |")
+    print("| point | s | traction CV kernel / LNA | n_m CV | n_c CV | LNA cpu [s] |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    print("\n".join(rows))
+    print()
+    hdr = " | ".join(f"{lo:g}-{hi:g} Hz" for lo, hi in BANDS)
+    print(f"| point | s | {hdr} | kernel peak [Hz] | LNA peak [Hz] |")
+    print("| --- | --- |" + " --- |" * (len(BANDS) + 2))
+    print("\n".join(band_rows))
+
+
+def timing() -> None:
+    from mc_ros.core.population.noise import noise_analysis
+
+    p = points()["node_default"]
+    noise_analysis(p)
+    c0, w0 = time.process_time(), time.perf_counter()
+    noise_analysis(p, duration_s=30.0)
+    print(
+        f"  noise_analysis(node default): cpu {time.process_time() - c0:.2f} s, wall "
+        f"{time.perf_counter() - w0:.2f} s (load {os.getloadavg()[0]:.1f})"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--kernel", action="store_true")
@@ -94,6 +178,10 @@ def main() -> None:
     names = a.points.split(",")
     if a.kernel:
         run_kernel(a.cache, sizes, a.duration, names)
+    if a.compare:
+        compare(a.cache, [1.0, *sizes], a.duration, names)
+    if a.timing:
+        timing()
 
 
 if __name__ == "__main__":
