@@ -19,6 +19,7 @@ import math
 import os
 import time
 from pathlib import Path
+from typing import Any
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -70,7 +71,7 @@ def run_kernel(cache: Path, sizes: list[float], duration: float, names: list[str
             if f.exists():
                 continue
             t0 = time.perf_counter()
-            d = kernel_run(p, s, duration, seed=7)
+            d: dict[str, Any] = kernel_run(p, s, duration, seed=7)
             np.savez(f, **d)
             print(
                 f"  kernel {name:16s} s = {s:<4g} {duration:g} s in "
@@ -128,7 +129,9 @@ def compare(cache: Path, sizes: list[float], duration: float, names: list[str]) 
             for k in ("traction", "n_m", "n_c"):
                 v = d[k] / (1 if k in ("x_c", "y") else s)
                 cv_k = v.std() / abs(v.mean())
-                cv_l = r.readouts[k].cv * (1 / math.sqrt(s))
+                cv_r = r.readouts[k].cv
+                assert cv_r is not None  # the readouts' means are not 0 here
+                cv_l = cv_r * (1 / math.sqrt(s))
                 cells.append(f"{cv_k:.3g} / {cv_l:.3g} ({100 * (cv_k / cv_l - 1):+.0f} %)")
                 if k == "traction":
                     kb, kp = kernel_bands(v, dt)

@@ -33,6 +33,7 @@ import sys
 import time
 import zlib
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -90,7 +91,7 @@ def recording(p: Params, seed: int, seconds: float, cache: Path | None) -> dict[
     from mc_ros.sim import StochasticSimulator
 
     s = StochasticSimulator(p, seed=seed, sample_period=DT).advance(seconds)
-    out = {"t": np.asarray(s.t)} | {r: np.asarray(getattr(s, r)) for r in ROLES}
+    out: dict[str, Any] = {"t": np.asarray(s.t)} | {r: np.asarray(getattr(s, r)) for r in ROLES}
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         np.savez(path, **out)
