@@ -31,7 +31,9 @@ import argparse
 import json
 import math
 import sys
+from abc import ABC, abstractmethod
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -75,11 +77,33 @@ class SimulateError(McRosError):
 # ---------------------------------------------------------------------------------------------
 
 
-class NpzWriter:
+class SampleWriter(ABC):
+    """What mc_simulate writes its output through: made from ``(path, info)``, ``write``
+    each batch of samples, ``parameter_change`` at each scheduled change, ``close`` at the end."""
+
+    @abstractmethod
+    def __init__(self, path: Path, info: dict) -> None:
+        """Open ``path``; ``info`` holds params, params_si, model, seed, sample_period."""
+
+    @abstractmethod
+    def write(self, s: Samples) -> None:
+        """Take one batch of samples."""
+
+    def parameter_change(self, k_next: int, changes: dict) -> None:  # noqa: B027 - optional hook
+        """A scheduled change applied from sample ``k_next`` on. By default nothing is
+        written: the samples themselves carry the new values."""
+
+    @abstractmethod
+    def close(self) -> None:
+        """Finish the file."""
+
+
+class NpzWriter(SampleWriter):
     """Collects the samples and writes one compressed ``.npz`` at close."""
 
     def __init__(self, path: Path, info: dict):
-        self.path, self.info, self.parts = path, info, []
+        self.path, self.info = path, info
+        self.parts: list[Samples] = []
 
     def write(self, s: Samples) -> None:
         self.parts.append(s)
@@ -87,20 +111,19 @@ class NpzWriter:
     def close(self) -> None:
         s = Samples.concatenate(self.parts)
         p: Params = self.info["params"]
-        extra = {f"param_{k}": np.float64(v) for k, v in p.to_dict().items()}
-        np.savez_compressed(
-            self.path,
+        arrays: dict[str, Any] = {
             **s.as_dict(),
-            **extra,
-            params_json=np.array(json.dumps(self.info["params_si"])),
-            model=np.array(self.info["model"]),
-            seed=np.int64(self.info["seed"]),
-            sample_period=np.float64(self.info["sample_period"]),
-            events=np.array(s.events, dtype=str),
-        )
+            **{f"param_{k}": np.float64(v) for k, v in p.to_dict().items()},
+            "params_json": np.array(json.dumps(self.info["params_si"])),
+            "model": np.array(self.info["model"]),
+            "seed": np.int64(self.info["seed"]),
+            "sample_period": np.float64(self.info["sample_period"]),
+            "events": np.array(s.events, dtype=str),
+        }
+        np.savez_compressed(self.path, **arrays)
 
 
-class CsvWriter:
+class CsvWriter(SampleWriter):
     """Streams rows to a CSV file with a header line carrying the units."""
 
     def __init__(self, path: Path, info: dict):
@@ -121,7 +144,7 @@ class CsvWriter:
         self.f.close()
 
 
-class McapWriter:
+class McapWriter(SampleWriter):
     """A rosbag2-style bag (directory ``PATH`` without ``.mcap``) as sim_node records it.
 
     Written by :class:`mc_ros.bag.SessionRecorder`; the bag directory is the ``--out`` path
@@ -161,8 +184,8 @@ class McapWriter:
         self.recorder.close()
 
 
-#: Output formats by file extension: factory(path, info) -> writer with write(samples), close().
-WRITERS = {".npz": NpzWriter, ".csv": CsvWriter, ".mcap": McapWriter}
+#: Output formats by file extension: factory(path, info) -> a :class:`SampleWriter`.
+WRITERS: dict[str, type[SampleWriter]] = {".npz": NpzWriter, ".csv": CsvWriter, ".mcap": McapWriter}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -249,7 +272,8 @@ def run(args) -> dict:
                 f"--change: {bad[0]!r} is not a model parameter; known: {', '.join(PARAM_SPECS)}"
             )
         params.replace(**ch)  # validate values now, before anything runs
-    writer = None
+    writer: SampleWriter | None = None
+    factory: type[SampleWriter] | None = None
     out = Path(args.out) if args.out else None
     if out is not None:
         factory = WRITERS.get(out.suffix.lower())
@@ -270,7 +294,7 @@ def run(args) -> dict:
         "duration": args.duration,
         "options": options,
     }
-    if out is not None:
+    if out is not None and factory is not None:
         try:
             writer = factory(out, info)
         except OSError as exc:
@@ -296,7 +320,7 @@ def run(args) -> dict:
             + ", ".join(f"{name} = {v:g}" for name, v in changes.items())
         )
         events.extend(sim_events)
-        if writer is not None and hasattr(writer, "parameter_change"):
+        if writer is not None:
             writer.parameter_change(k, changes)
 
     try:

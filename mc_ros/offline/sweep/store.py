@@ -288,11 +288,14 @@ class SweepStore:
         lock.acquire()
         try:
             root = zarr.open_group(str(path), mode="r+", use_consolidated=True)
-            if describe_difference(dict(root.attrs).get("sweep") or {}, definition):
+            stored = dict(root.attrs).get("sweep")
+            if describe_difference(stored if isinstance(stored, dict) else {}, definition):
                 raise SweepStoreError(f"{path}: changed by another process meanwhile")
-            invocations = list(dict(root.attrs).get("invocations", []))
-            entry = {
-                "invocation": len(invocations) + 1,
+            listed = dict(root.attrs).get("invocations")
+            invocations: list[Any] = list(listed) if isinstance(listed, list) else []
+            invocation = len(invocations) + 1
+            entry: dict[str, Any] = {
+                "invocation": invocation,
                 "command_line": command_line,
                 "started": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
                 "scheduler": scheduler,
@@ -302,11 +305,15 @@ class SweepStore:
         except BaseException:
             lock.release()
             raise
-        return cls(path, entry["invocation"], tuple(coords), lock)
+        return cls(path, invocation, tuple(coords), lock)
 
     # -- what is left to do -----------------------------------------------------------------
     def _marks(self, name: str) -> np.ndarray:
+        import zarr
+
         arr = self._root[name]
+        if not isinstance(arr, zarr.Array):
+            raise SweepStoreError(f"{self.path}: {name!r} is a group, not an array")
         try:
             return np.asarray(arr[...])
         except Exception:  # noqa: BLE001 - a chunk torn by a kill: read chunk by chunk
@@ -338,7 +345,8 @@ class SweepStore:
         return self._arrays[name]
 
     async def _write(self, results: Iterable[Result]) -> None:
-        values, marks = [], []
+        values: list[tuple[str, tuple[Any, ...], Any]] = []
+        marks: list[tuple[str, tuple[Any, ...], Any]] = []
         for r in results:
             mark = "computed_by" if r.kind == "run" else "predicted_by"
             wall = "wall_s" if r.kind == "run" else None
@@ -348,7 +356,7 @@ class SweepStore:
             for name, v in items.items():
                 values.append((name, r.index, v))
             for role, series in (r.series or {}).items():
-                values.append((f"{role}_series", r.index + (slice(None),), series))
+                values.append((f"{role}_series", (*r.index, slice(None)), series))
             marks.append((mark, r.index, self.invocation))
         await self._set_all(values)
         await self._set_all(marks)  # the marks last: a run is done once its values are in
@@ -399,7 +407,8 @@ def _create(
         shp = tuple(
             len(coords[d]) if d in coords else {"seed": n_seeds, "time": n_time}[d] for d in dims
         )
-        extra = {} if chunks else {"compressors": None}  # one value per chunk: raw, 2x faster
+        # one value per chunk: raw, 2x faster
+        extra: dict[str, Any] = {} if chunks else {"compressors": None}
         return root.create_array(
             name,
             shape=shp,
