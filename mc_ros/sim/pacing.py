@@ -86,9 +86,11 @@ class Pacer:
     # -- per tick ----------------------------------------------------------------------------
     def target(self, now: float) -> int:
         """Sample index that wall time says should have been produced by ``now``."""
-        if self._wall_anchor is None:
+        anchor = self._wall_anchor
+        if anchor is None:
             self.start(now)
-        elapsed = max(0.0, now - self._wall_anchor)
+            anchor = now
+        elapsed = max(0.0, now - anchor)
         return self._k_anchor + math.floor(elapsed * self.factor * self.rate + 1e-9)
 
     def due(self, now: float) -> int:
