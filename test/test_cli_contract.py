@@ -2,7 +2,7 @@
 
 * bad input -> exactly one line on stderr, ``PROG: error: ...``, exit status 2;
 * SIGINT to the process group while it works (as a terminal sends Ctrl-C) -> exit status 130
-  (sim_node and mc_replay: 0, their clean stop), no ``Traceback`` on stderr, and no process of
+  (sim_node and mc_replay after their clean stop), no ``Traceback`` on stderr, and no process of
   the group left (mc_sweep's local Dask cluster and the population model's worker pool
   included);
 * ``-p NAME=VALUE`` and positional ``name=value`` give identical results.
@@ -42,8 +42,8 @@ SCRIPTS = (
 )
 #: Scripts that start ROS (the ``ros`` marker).
 ROS_SCRIPTS = frozenset({"mc_replay", "sim_node"})
-#: Exit status after SIGINT: 130, except the ROS programs' clean stop (0, as ``ros2 run``).
-INTERRUPTED = {name: 0 if name in ROS_SCRIPTS else 130 for name in SCRIPTS}
+#: Exit status after SIGINT: 130 for every script (the ROS programs after their clean stop).
+INTERRUPTED = dict.fromkeys(SCRIPTS, 130)
 
 
 def _marks(name: str) -> list:

@@ -17,6 +17,8 @@ import pytest
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 from conftest import REPO_ROOT
 
+from mc_ros.util.cli import EXIT_INTERRUPTED  # noqa: E402
+
 pytestmark = pytest.mark.ros
 
 CONSOLE_SCRIPTS = (
@@ -156,5 +158,5 @@ def test_colcon_sim_node_runs_and_publishes(colcon_install, tmp_path, ros_env, m
         assert node.proc.poll() is None
     finally:
         probe.close()
-        assert node.stop() == 0, node.output()
+        assert node.stop() == EXIT_INTERRUPTED, node.output()
     assert "stochastic model at 100 Hz" in node.output()

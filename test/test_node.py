@@ -22,6 +22,7 @@ from sim_node_harness import NodeProcess, diag_values
 from std_msgs.msg import Float64  # noqa: E402
 
 from mc_ros.bag import read_bag  # noqa: E402
+from mc_ros.util.cli import EXIT_INTERRUPTED  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -144,7 +145,7 @@ def test_streams_rate_stamps_and_recording(probe, start_node, tmp_path):
     assert d["real_time_factor"] == "1" and d["predicted_phase"] in ("S", "SS", "US", "U")
     assert d["recording_path"].startswith(str(tmp_path)) and int(d["overruns"]) >= 0
 
-    assert node.stop() == 0  # SIGINT
+    assert node.stop() == EXIT_INTERRUPTED  # SIGINT: the clean stop, then 130
     out = node.output()
     assert "recording finished" in out, out
     bag_dir = one_bag(tmp_path)
@@ -295,7 +296,7 @@ def test_live_parameters_refusals_services(probe, start_node, tmp_path):
     stamps = stamps_of(probe, "/traction")
     assert np.all(np.diff(stamps) == PERIOD_NS)  # across N_c, rtf, reset, pause
 
-    assert node.stop() == 0
+    assert node.stop() == EXIT_INTERRUPTED
     bag = read_bag(one_bag(tmp_path))
     assert bag.recovery.complete
     changes = [(c.name, c.value) for c in bag.parameter_changes]
@@ -445,7 +446,7 @@ def test_cannot_keep_up_is_said_on_diagnostics_and_log(probe, start_node):
     assert 0 < float(d["achieved_real_time_factor"]) < 0.9 * 1000, d
     assert int(d["overruns"]) > 0, d
     node.wait_for_line(r"WARN.*cannot keep up: achieved real_time_factor", timeout=10)
-    assert node.stop() == 0
+    assert node.stop() == EXIT_INTERRUPTED
 
 
 def test_sigkill_leaves_recoverable_bag(start_node, ros_env, tmp_path):
@@ -521,7 +522,7 @@ def test_extreme_parameters_slow_the_stream_never_freeze_the_node(
     assert all(r.successful for r in res), [r.reason for r in res]
     i = probe.count("/n_m")
     probe.spin_until(lambda: probe.count("/n_m") >= i + 200, 30, "the stream at sane values")
-    assert node.stop() == 0
+    assert node.stop() == EXIT_INTERRUPTED
     bag = read_bag(one_bag(tmp_path))
     k = np.round((bag["n_m"].log_time_ns - bag["n_m"].log_time_ns[0]) / PERIOD_NS)
     np.testing.assert_array_equal(k, np.arange(len(k)))  # nothing lost, nothing doubled

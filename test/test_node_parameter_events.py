@@ -5,6 +5,8 @@ from rosbags.highlevel import AnyReader
 from sim_node_harness import NodeProcess
 from std_msgs.msg import Float64
 
+from mc_ros.util.cli import EXIT_INTERRUPTED  # noqa: E402
+
 pytestmark = pytest.mark.ros
 
 
@@ -20,7 +22,7 @@ def test_recorded_parameter_events_decode_with_rosbags(ros_env, probe, tmp_path)
         n = probe.count("/n_c")
         probe.spin_until(lambda: probe.count("/n_c") >= n + 20, 10, "samples after the changes")
     finally:
-        assert node.stop() == 0
+        assert node.stop() == EXIT_INTERRUPTED
     (bag,) = [p for p in tmp_path.iterdir() if p.is_dir()]
     with AnyReader([bag]) as reader:
         conns = [c for c in reader.connections if c.topic == "/parameter_events"]

@@ -33,6 +33,7 @@ from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
 from mc_ros.core.params import PARAM_SPECS, Params  # noqa: E402
 from mc_ros.ros.parameters import model_entries  # noqa: E402
+from mc_ros.util.cli import EXIT_INTERRUPTED  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -365,7 +366,7 @@ def test_same_name_twice_is_warned_and_unknown_start_parameter(start, probe):
     probe.spin_until(flagged, 20, "the duplicate on /diagnostics")
     status = flagged()[-1]
     assert status.level == WARN and values_of(status)["duplicate_nodes"] == "1"
-    assert b.stop() == 0
+    assert b.stop() == EXIT_INTERRUPTED
     a.wait_for_line(r"no other node named /sim_node on the graph", timeout=30)
 
 

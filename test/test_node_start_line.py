@@ -16,6 +16,7 @@ from sim_node_harness import NodeProcess
 from mc_ros.core.params import load_params
 from mc_ros.core.theory import get_theory
 from mc_ros.ros.parameters import DEFAULT_STOCHASTIC_PRESET
+from mc_ros.util.cli import EXIT_INTERRUPTED  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -38,7 +39,7 @@ def test_start_lines_name_the_paper_and_the_population_prediction(ros_env):
         # state of about -21 pN in the population model
         assert paper == "U" and -25e-12 < float(traction) < -17e-12, (paper, traction)
         assert node.output().count("start parameters:") == 1
-        assert node.stop() == 0
+        assert node.stop() == EXIT_INTERRUPTED
     finally:
         if node.proc.poll() is None:
             node.stop()

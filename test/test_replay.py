@@ -138,6 +138,7 @@ from mc_ros.ros.replay import (  # noqa: E402
     parse_remaps,
     resolve_qos,
 )
+from mc_ros.util.cli import EXIT_INTERRUPTED  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -651,7 +652,7 @@ def test_loop_repeats_and_ctrl_c_stops_cleanly(fixture_bag, procs, tmp_path):
     player.wait_for(r"loop 3 start_ns=", 60)
     t_int = time.monotonic()
     player.proc.send_signal(signal.SIGINT)
-    assert player.wait(10) == 0
+    assert player.wait(10) == EXIT_INTERRUPTED  # the clean stop, then Ctrl-C's status
     assert time.monotonic() - t_int < 5
     assert "interrupted: published" in player.text()
     got = finish_subscriber(sub, out)

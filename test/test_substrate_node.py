@@ -8,6 +8,7 @@ from sim_node_harness import NodeProcess
 from std_msgs.msg import Float64
 
 from mc_ros.bag.reader import read_bag
+from mc_ros.util.cli import EXIT_INTERRUPTED  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -34,7 +35,7 @@ def test_switching_the_substrate_live_is_applied_and_recorded(ros_env, probe, tm
             probe.spin_until(lambda n=n: probe.count("/n_c") >= n + 20, 10, "samples after it")
         node.wait_for_line(r"applied compliant_substrate = .* from sample k = \d+", 10)
     finally:
-        assert node.stop() == 0
+        assert node.stop() == EXIT_INTERRUPTED
     (bag,) = [p for p in tmp_path.iterdir() if p.is_dir()]
     with AnyReader([bag]) as reader:
         conns = [c for c in reader.connections if c.topic == "/parameter_events"]

@@ -7,11 +7,17 @@ leaves, and then :func:`shutdown` runs with the context still valid -- the node 
 runs, further SIGINT/SIGTERM are ignored; afterwards the handlers that were there before are
 back. :func:`ros_process` puts it together::
 
-    with ros_process(argv) as proc:
+    stop = StopRequest()
+    with ros_process(argv, stop) as proc:
         proc.node = node = SimNode()
         proc.finish = node.shutdown
         while not proc.stop and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
+    return exit_status(stop)
+
+The exit status after that clean stop (:func:`exit_status`) is the command-line contract's:
+130 after Ctrl-C (SIGINT), as for every mc_ros console script; 0 after SIGTERM (a supervisor's
+ordinary stop) or when the work is done.
 
 rclpy is imported only when :func:`ros_process` is entered, so that importing this module (as
 mc_replay does before its arguments and bag are checked) does not load ROS.
@@ -32,6 +38,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
+from mc_ros.util.cli import EXIT_INTERRUPTED
 from mc_ros.util.errors import McRosError
 
 __all__ = [
@@ -40,6 +47,7 @@ __all__ = [
     "RosProcess",
     "RosInitError",
     "check_ros_arguments",
+    "exit_status",
     "ros_process",
     "shutdown",
 ]
@@ -111,6 +119,12 @@ class StopRequest:
             raise KeyboardInterrupt
         self.signals.append(signal.Signals(signum).name)
         self.requested = True
+
+
+def exit_status(stop: StopRequest) -> int:
+    """The exit status after the clean stop: 130 (:data:`~mc_ros.util.cli.EXIT_INTERRUPTED`)
+    when the first stop signal was SIGINT (Ctrl-C), else 0 (SIGTERM, or no signal)."""
+    return EXIT_INTERRUPTED if stop.signal_name == "SIGINT" else 0
 
 
 @dataclass

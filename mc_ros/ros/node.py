@@ -6,7 +6,7 @@
 Shaped like demo_nodes_py: the constructor declares the parameters (descriptors with SI unit
 and range, :mod:`mc_ros.ros.parameters`), then creates the publishers, services and timers;
 :func:`main` spins and shuts down cleanly on Ctrl-C / SIGTERM (recording finished, node
-destroyed, context shut down).
+destroyed, context shut down), then exits with 130 after Ctrl-C, 0 after SIGTERM.
 
 Each tick (steady clock, at most 100 Hz) advances the simulator by the samples wall time says
 are due (times ``real_time_factor``, see :mod:`mc_ros.sim.pacing`; at most what the compute
@@ -42,7 +42,7 @@ from mc_ros.core.params import PARAM_SPECS, ParameterError, Params
 from mc_ros.ros import diagnostics
 from mc_ros.ros.budget import PublishBudget
 from mc_ros.ros.diagnostics import NodeDiagnostics, Predictions, RunState
-from mc_ros.ros.lifecycle import ros_process
+from mc_ros.ros.lifecycle import StopRequest, exit_status, ros_process
 from mc_ros.ros.parameters import (  # noqa: F401 - DEFAULT_STOCHASTIC_PRESET, MODELS: 0.2 names
     DEFAULT_STOCHASTIC_PRESET,
     DEFAULT_TICK_RATE,
@@ -54,7 +54,7 @@ from mc_ros.ros.rclpy_private import ExplainingNode, on_parameter_event, start_o
 from mc_ros.ros.recording import NodeRecorder
 from mc_ros.sim import make_simulator
 from mc_ros.sim.pacing import Pacer
-from mc_ros.util.cli import console_main
+from mc_ros.util.cli import EXIT_INTERRUPTED, console_main
 
 #: Share of the tick period the simulator may compute in one tick; the rest is left for
 #: publishing, recording and the parameter/service callbacks, so that extreme but valid
@@ -428,8 +428,10 @@ def main(args: list[str] | None = None) -> int:
     # Our own SIGINT/SIGTERM handling (mc_ros.ros.lifecycle), so that the recording is finished
     # and the node destroyed while the context is still valid, and only then the context is
     # shut down.
+    # Exit status: 130 after Ctrl-C, 0 after SIGTERM, both after the same clean stop.
+    stop = StopRequest()
     try:
-        with ros_process(argv) as proc:
+        with ros_process(argv, stop) as proc:
             proc.node = node = SimNode()
             proc.finish = node.shutdown
             executor = rclpy.executors.SingleThreadedExecutor()
@@ -438,9 +440,11 @@ def main(args: list[str] | None = None) -> int:
                 executor.spin_once(timeout_sec=0.1)
             if proc.stop:
                 node.get_logger().info(f"{proc.stop.signal_name}: shutting down")
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except KeyboardInterrupt:  # SIGINT before our handlers were in place
+        return EXIT_INTERRUPTED
+    except ExternalShutdownException:
         pass
-    return 0
+    return exit_status(stop)
 
 
 if __name__ == "__main__":

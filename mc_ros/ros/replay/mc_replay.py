@@ -18,9 +18,10 @@ topic had several publishers), except that reliable volatile topics get ``keep_a
 lagging reliable subscriber makes publishing block (and the player says so) instead of losing
 messages; ``--qos-profile-overrides-path`` overrides per topic. See docs/replay.md.
 
-Exit status: 0 when played (also after Ctrl-C, or from a truncated file whose recoverable part
-was played), 2 for bad arguments or when nothing can be played (not a bag, no message, no
-installed type, empty selection), 1 for an unexpected ROS failure.
+Exit status: 0 when played (also after SIGTERM, or from a truncated file whose recoverable part
+was played), 130 after Ctrl-C (once the clean stop is done), 2 for bad arguments or when
+nothing can be played (not a bag, no message, no installed type, empty selection), 1 for an
+unexpected ROS failure.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ import sys
 
 from mc_ros.ros.replay.plan import CLOCK_TOPIC, build_plan, load_qos_overrides, parse_remaps
 from mc_ros.ros.replay.player import PROG, Player, say
-from mc_ros.util.cli import console_main
+from mc_ros.util.cli import EXIT_INTERRUPTED, console_main
 from mc_ros.util.cli_types import OneLineParser, count, non_negative, positive
 
 __all__ = ["main", "make_parser", "DEFAULT_CLOCK_HZ"]
@@ -184,9 +185,9 @@ def main(args: list[str] | None = None) -> int:
     player = Player(plan, ns, ros_argv)
     try:
         return player.run()
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # a second Ctrl-C: given up at once
         say("interrupted")
-        return 0
+        return EXIT_INTERRUPTED
     except Exception as exc:  # noqa: BLE001 - one line, not a traceback, for ROS failures
         if os.environ.get("MC_REPLAY_DEBUG"):
             raise

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from mc_ros.ros.lifecycle import RosProcess, StopRequest, ros_process
+from mc_ros.ros.lifecycle import RosProcess, StopRequest, exit_status, ros_process
 from mc_ros.ros.replay.failures import BLOCK_THRESHOLD_S, PROG, FailedPublishes, say
 from mc_ros.ros.replay.plan import CLOCK_TOPIC, Plan, qos_text
 from mc_ros.util.progress import StatusLine
@@ -307,7 +307,8 @@ class Player(FailedPublishes):
         return True
 
     def run(self) -> int:
-        """Play the plan: set up, wait, play (looping), report; 0 when done or stopped."""
+        """Play the plan: set up, wait, play (looping), report. The exit status: 0 when done
+        or stopped by SIGTERM, 130 when stopped by Ctrl-C (after the same clean stop)."""
         with ros_process(self.ros_argv, self.stop) as proc:
             self._setup(proc)
             self._describe()
@@ -320,7 +321,7 @@ class Player(FailedPublishes):
             # what was published before Ctrl-C still reaches reliable subscribers (briefly)
             stopped = self.stop.requested
             self._final_ack(1.0 if stopped else FINAL_ACK_TIMEOUT_S, quiet=stopped)
-        return 0
+        return exit_status(self.stop)
 
     def _delay(self) -> None:
         """``--delay``: wait (publishing /clock at the first recorded time) before playing."""
