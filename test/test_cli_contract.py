@@ -301,7 +301,7 @@ def test_sigint_mc_phase_diagram_population_worker_pool(tmp_path):
     """``--theory population`` computes on a pool of 2 worker processes: they keep quiet."""
     run = Run(
         "mc_phase_diagram",
-        ["--theory", "population", "-n", "40", "--processes", "2", "--no-plot"],
+        ["--theory", "population", "-n", "40", "--workers", "2", "--no-plot"],
         cwd=tmp_path,
     )
     try:
@@ -487,3 +487,23 @@ def test_mc_sweep_plot_out_and_its_old_spelling():
     assert ap.parse_args(["--plot", "s.zarr", "--plot-out", "a.png"]).plot_out == "a.png"
     assert ap.parse_args(["--plot", "s.zarr", "--figure", "a.png"]).plot_out == "a.png"
     assert "deprecated" in ap.format_help()
+
+
+@pytest.mark.parametrize(
+    ("module", "new", "old", "dest", "value"),
+    [
+        ("mc_ros.offline.mc_stability", "--law", "--force-velocity", "law", "piecewise"),
+        ("mc_ros.offline.mc_phase_diagram", "--workers", "--processes", "workers", "3"),
+    ],
+)
+def test_one_name_per_meaning_old_spelling_kept(module, new, old, dest, value):
+    """The force-velocity law is --law and the worker count --workers in every tool; the
+    older spellings parse to the same setting and --help names them deprecated."""
+    import importlib
+
+    ap = importlib.import_module(module).build_parser()
+    want = ap.parse_args([new, value])
+    assert getattr(want, dest) == getattr(ap.parse_args([old, value]), dest)
+    assert str(getattr(want, dest)) == value
+    text = " ".join(ap.format_help().split())
+    assert new in text and f"{old} is the older, deprecated spelling" in text

@@ -37,7 +37,7 @@ import numpy as np
 from mc_ros.core import model
 from mc_ros.core.labels import TrajectoryKind
 from mc_ros.core.params import PARAM_SPECS, ParameterError, Params, load_params, parse_overrides
-from mc_ros.core.theory import Theory, get_theory, theory_names
+from mc_ros.core.theory import DEFAULT_THEORY, Theory, get_theory, theory_names
 from mc_ros.offline import plots
 from mc_ros.util.cli import console_main
 from mc_ros.util.cli_types import OneLineParser, add_parameter_options, parameter_overrides
@@ -241,15 +241,19 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--theory",
         choices=THEORIES,
-        default="meanfield",
-        help="meanfield: the paper's ODE (default); population: the population "
-        "model's N_c-v_u plane with the paper's lines overlaid",
+        default=DEFAULT_THEORY,
+        help="meanfield: the paper's ODE; population: the population model's N_c-v_u "
+        "plane with the paper's lines overlaid; default %(default)s",
     )
     ap.add_argument(
+        "--workers",
         "--processes",
+        dest="workers",
         type=int,
         default=2,
-        help="worker processes of --theory population (default 2)",
+        metavar="N",
+        help="worker processes of --theory population (default 2), as mc_sweep's --workers; "
+        "--processes is the older, deprecated spelling",
     )
     ap.add_argument("--out", default="phase_diagrams", help="output directory")
     ap.add_argument("--no-plot", action="store_true", help="write data only")
@@ -365,8 +369,8 @@ def _population_plane(args) -> tuple[Params, np.ndarray, np.ndarray, str]:
             f"--points = {args.points} out of range [2, 400] for the "
             "population model (~0.2 s per point)"
         )
-    if args.processes < 1:
-        raise ParameterError(f"--processes = {args.processes} must be >= 1")
+    if args.workers < 1:
+        raise ParameterError(f"--workers = {args.workers} must be >= 1")
     p, _ = load_params(args.params_file, parameter_overrides(args))
     n = args.points
     if not (args.x or args.y):
@@ -388,7 +392,7 @@ def population_main(args: argparse.Namespace, theory: Theory | None = None) -> i
     p, N_c, v_u, plane = _population_plane(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    data = population_compute(p, N_c, v_u, args.processes, theory=theory)
+    data = population_compute(p, N_c, v_u, args.workers, theory=theory)
     name = f"{theory.name}_{plane}"
     np.savez_compressed(out / f"{name}.npz", **data)
     if not args.no_plot:

@@ -25,7 +25,7 @@ import numpy as np
 
 from mc_ros.core.params import PARAM_SPECS, ParameterError, Params, list_presets, load_params
 from mc_ros.core.theories.base import fmt
-from mc_ros.core.theory import Capability, Theory, get_theory, theory_names
+from mc_ros.core.theory import DEFAULT_THEORY, Capability, Theory, get_theory, theory_names
 from mc_ros.util.cli import console_main
 from mc_ros.util.cli_types import OneLineParser, add_parameter_options, parameter_overrides
 
@@ -53,9 +53,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--theory",
         choices=THEORIES,
-        default="meanfield",
-        help="meanfield: the paper's ODE (default); population: its large-N "
-        "kernel limit over molecule extensions (docs/population.md)",
+        default=DEFAULT_THEORY,
+        help="meanfield: the paper's ODE; population: its large-N kernel limit over "
+        "molecule extensions (docs/population.md); default %(default)s",
     )
     ap.add_argument(
         "--boundaries",
@@ -73,10 +73,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--integrate", action="store_true", help="integrate the ODE and classify the trajectory"
     )
     ap.add_argument(
+        "--law",
         "--force-velocity",
+        dest="law",
         choices=("linear", "piecewise"),
         default="linear",
-        help="force-velocity law for --integrate (default linear, as Appendix A)",
+        help="force-velocity law for --integrate (default linear, as Appendix A), as "
+        "mc_simulate's and mc_sweep's --law; --force-velocity is the older, deprecated spelling",
     )
     ap.add_argument(
         "--method",
@@ -160,7 +163,7 @@ def theory_json(theory: Theory, p: Params, args: argparse.Namespace) -> dict:
     """``mc_stability --theory NAME``'s object: the theory's result at ``p`` plus, as asked
     and offered (:attr:`~mc_ros.core.theory.Theory.capabilities`), its boundaries
     (``--boundaries``, searched up to ``--v-u-max``) and classified trajectory
-    (``--integrate`` with ``--force-velocity`` and ``--method`` where they apply)."""
+    (``--integrate`` with ``--law`` and ``--method`` where they apply)."""
     res = theory.analyse(p)
     if not res.ok:
         print(f"mc_stability: {theory.name}: no steady state: {res.error}", file=sys.stderr)
@@ -173,7 +176,7 @@ def theory_json(theory: Theory, p: Params, args: argparse.Namespace) -> dict:
     if args.boundaries and res.ok and theory.supports(Capability.BOUNDARIES):
         res = res.with_boundaries(theory.boundaries(p, args.v_u_max))
     if args.integrate and res.ok and theory.supports(Capability.INTEGRATE):
-        res = res.with_trajectory(theory.integrate(p, law=args.force_velocity, method=args.method))
+        res = res.with_trajectory(theory.integrate(p, law=args.law, method=args.method))
     return res.to_json()
 
 

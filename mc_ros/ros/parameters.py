@@ -42,6 +42,7 @@ from rclpy.parameter import Parameter
 
 from mc_ros.bag.parameter_events import type_name
 from mc_ros.core.params import PARAM_SPECS, ParameterError, Params, load_params
+from mc_ros.sim import MODELS as SIM_MODELS
 from mc_ros.util.errors import McRosError
 
 __all__ = [
@@ -66,7 +67,8 @@ __all__ = [
 
 #: Highest tick rate [Hz]: samples are published in batches, never with a timer per sample.
 MAX_TICK_RATE = 100.0
-MODELS = ("stochastic", "meanfield")
+#: The node's ``model`` choices: the simulators of :data:`mc_ros.sim.MODELS` declared ``live``.
+MODELS = tuple(name for name, cls in SIM_MODELS.items() if cls.live)
 #: Default tick rate per model [Hz]: the ODE solver's cost is mostly per call, so the mean-field
 #: model publishes in fewer, larger batches.
 DEFAULT_TICK_RATE = {"stochastic": MAX_TICK_RATE, "meanfield": 25.0}

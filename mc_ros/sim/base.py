@@ -397,6 +397,8 @@ class GridSimulator(Simulator):
     integral_counts: ClassVar[bool] = False
     #: the run options of the command lines (``--max-step``, ``--law``) it takes, by keyword
     run_options: ClassVar[frozenset[str]] = frozenset()
+    #: whether sim_node offers it as a live model (its ``model`` parameter's choices)
+    live: ClassVar[bool] = True
 
     def __init__(
         self, params: Params, seed: int = 0, sample_period: float = DEFAULT_SAMPLE_PERIOD

@@ -41,6 +41,7 @@ class PopulationSimulator(DeadlineChunks, GridSimulator):
     """The population model with the simulator interface (see the module docstring)."""
 
     model = "population"
+    live = False  #: offline tools only: not one of sim_node's models
 
     def __init__(
         self,
