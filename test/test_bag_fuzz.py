@@ -1,4 +1,4 @@
-"""Damaged bags fed to the reader and the tools (issue 13): one line and exit 2, or a partial
+"""Damaged bags fed to the reader and the tools: one line and exit 2, or a partial
 result with a warning, within 10 s; never a traceback or a hang.
 
 The corpus is made from the committed fixture ``test/data/sim_node_session`` (copied, never

@@ -1,4 +1,4 @@
-"""N_m = 0, a clutch-only system (issue 13 item 15): accepted and run everywhere."""
+"""N_m = 0, a clutch-only system: accepted and run everywhere."""
 
 import numpy as np
 import pytest

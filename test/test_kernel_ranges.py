@@ -1,4 +1,4 @@
-"""Every value the parameter ranges accept runs in the kernel (issue 13 item 1).
+"""Every value the parameter ranges accept runs in the kernel.
 
 A subnormal f_s or sigma (both "any positive value") divided by an underflowed zero
 (ZeroDivisionError) and took the node down. Now every accepted value of every parameter runs
@@ -57,7 +57,8 @@ def test_any_accepted_value_runs(name, data):
 
 @pytest.mark.parametrize("name", ["f_s", "sigma"])
 def test_subnormal_stall_force_and_step_size_run(name):
-    """The two values of the issue (5e-324 raised ZeroDivisionError in run_segments)."""
+    """The smallest positive stall force and step size (5e-324) run: they once raised
+    ZeroDivisionError in run_segments."""
     _run(BASE.replace(**{name: 5e-324}))
 
 

@@ -1,4 +1,4 @@
-"""Load-and-fail cycles (issue 10): the slip detector, the class, and the two theories beside
+"""Load-and-fail cycles: the slip detector, the class, and the two theories beside
 the paper's (the population theory, the stochastic ensemble).
 
 The rates of docs/analysis.md are measured by bench/bench_load_and_fail.py over many seeds;

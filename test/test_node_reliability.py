@@ -1,4 +1,4 @@
-"""sim_node under bad and extreme input (issue 13).
+"""sim_node under bad and extreme input.
 
 Every value the ranges accept runs (slowly if need be) and a degenerate one is flagged on
 /diagnostics; a replaced non-finite value raises /diagnostics to WARN naming the signal; the
@@ -143,7 +143,7 @@ HYPOTHESIS = settings(
 )
 
 
-# --- item 1: every accepted value runs --------------------------------------------------------
+# --- every accepted value runs --------------------------------------------------------
 @pytest.mark.parametrize("name", list(PARAM_SPECS))
 def test_stochastic_runs_the_ends_of_every_range(stochastic, name):
     for value in edges(name):
@@ -232,7 +232,7 @@ def test_degenerate_parameters_are_flagged(fresh):
     assert "linear analysis" in live.next_status().message
 
 
-# --- item 3: a replaced non-finite value raises WARN naming the signal ------------------------
+# --- a replaced non-finite value raises WARN naming the signal ------------------------
 def test_replaced_non_finite_values_warn_naming_the_signal(fresh):
     live = fresh({"k_s": 5e-324})  # substrate_displacement = traction / k_s overflows
 
@@ -254,7 +254,7 @@ def test_replaced_non_finite_values_warn_naming_the_signal(fresh):
     ), v
 
 
-# --- item 4: names and exact ranges -----------------------------------------------------------
+# --- names and exact ranges -----------------------------------------------------------
 def test_unknown_and_empty_names_are_refused_naming_them(stochastic):
     for name in ("", "foo"):
         req = SetParameters.Request(parameters=[Parameter(name, value=1.0).to_parameter_msg()])
@@ -287,7 +287,7 @@ def test_ranges_are_checked_exactly(stochastic, fresh):
         fresh({"real_time_factor": 1000.0001})
 
 
-# --- item 8: control characters ---------------------------------------------------------------
+# --- control characters ---------------------------------------------------------------
 def test_control_characters_are_refused(stochastic, fresh):
     for name in ("frame_id", "record_dir"):
         before = stochastic.node.get_parameter(name).value
@@ -328,13 +328,13 @@ def one_line_exit_2(node: ChildProcess, *needles: str) -> str:
     return out
 
 
-# --- item 5: start arguments ------------------------------------------------------------------
+# --- start arguments ------------------------------------------------------------------
 def test_missing_params_file_is_one_line_exit_2(start, tmp_path):
     missing = tmp_path / "missing.yaml"
     one_line_exit_2(start("--params-file", str(missing)), "--params-file", str(missing))
 
 
-# --- item 14: the default preset cannot be found ----------------------------------------------
+# --- the default preset cannot be found ----------------------------------------------
 def test_missing_default_preset_is_said_and_exits(start, ros_env):
     code = (
         "import sys; import mc_ros.ros.parameters as p; "
@@ -346,7 +346,7 @@ def test_missing_default_preset_is_said_and_exits(start, ros_env):
     one_line_exit_2(node, "default", "'mc_ros_no_such_preset'")
 
 
-# --- item 7 (and 5: an unknown parameter at start): two nodes with the same name --------------
+# --- two nodes with the same name (and an unknown parameter at start) --------------
 def test_same_name_twice_is_warned_and_unknown_start_parameter(start, probe):
     probe.subscribe("/diagnostics", DiagnosticArray, depth=50)
     a = start()
@@ -370,7 +370,7 @@ def test_same_name_twice_is_warned_and_unknown_start_parameter(start, probe):
     a.wait_for_line(r"no other node named /sim_node on the graph", timeout=30)
 
 
-# --- item 6: a burst of 200 service requests --------------------------------------------------
+# --- a burst of 200 service requests --------------------------------------------------
 def test_service_burst_of_200_is_answered(start, probe):
     node = start()
     node.wait_for_line("predicted phase", timeout=60)
@@ -389,7 +389,7 @@ def test_service_burst_of_200_is_answered(start, probe):
     assert node.proc.poll() is None
 
 
-# --- item 2: services answer within 1 s at every accepted real_time_factor --------------------
+# --- services answer within 1 s at every accepted real_time_factor --------------------
 #: few events per sample and 10 000 samples per simulated second: the kernel returns huge
 #: batches within its compute budget, and the output is what takes the time
 CHEAP = ("publish_rate:=10000.0", "N_m:=1", "N_c:=1", "omega_a:=0.001", "k_on:=0.001")

@@ -137,7 +137,7 @@ def test_node_specific_section_overrides_wildcard(tmp_path):
 
 
 def test_substrate_presets_load_with_the_switch_on():
-    """config/chan_odde_2008.yaml, soft_substrate.yaml and stiff_substrate.yaml (issue 11):
+    """config/chan_odde_2008.yaml, soft_substrate.yaml and stiff_substrate.yaml:
     Chan & Odde's values, the substrate compliant; every other preset keeps it off."""
     for name, k_s in (
         ("chan_odde_2008", 1e-3),

@@ -487,7 +487,7 @@ def test_lazy_raw_reads_the_same_bytes(tmp_path, bag):
     assert len(_same_lazy_and_eager(flat)["x_c"]) == 50
 
 
-# -- bad inputs (issue 13) ------------------------------------------------------------------
+# -- bad inputs ------------------------------------------------------------------
 
 FIXTURE = Path(__file__).parent / "data" / "sim_node_session"
 

@@ -1,4 +1,4 @@
-"""mc_repair (issue 13 item 9): a bag cut short by a killed recorder, rewritten into one that
+"""mc_repair: a bag cut short by a killed recorder, rewritten into one that
 mcap's seeking reader and rosbags open, with what was recovered and lost said.
 
 The killed recording is the committed fixture (``test/data/sim_node_session``, copied, never
@@ -67,7 +67,7 @@ def test_killed_recording_is_rewritten_into_a_bag_every_reader_opens(tmp_path, c
 
     killed = killed_copy(tmp_path)
     with open(next(killed.glob("*.mcap")), "rb") as f, pytest.raises(McapError):
-        make_reader(f).get_summary()  # what the issue saw: "File end magic is invalid"
+        make_reader(f).get_summary()  # what a killed recorder leaves: "File end magic is invalid"
     recovered = read_bag(killed, keep_raw=True)
     assert recovered.truncated
     out = tmp_path / "repaired"

@@ -141,7 +141,7 @@ def test_phase_diagram_custom_plane_and_bad_axis(tmp_path):
 
 
 def test_boundaries_search_reaches_a_thousandth_of_v0():
-    """Issue 13 item 16: at N_c = 15 the U/US node-spiral boundary lies at v_u ~ 0.9 nm/s
+    """At N_c = 15 the U/US node-spiral boundary lies at v_u ~ 0.9 nm/s
     (1.4e-3 v0), below the old linear search's first point (3.75e-3 v0)."""
     b = stability_json("N_c=15", "--boundaries")["boundaries"]
     v0 = Params().v0

@@ -1,4 +1,4 @@
-"""The compliant substrate (issue 11, docs/substrate.md): the parameter, the kernel's exact
+"""The compliant substrate (docs/substrate.md): the parameter, the kernel's exact
 statistics with the substrate spring in series, the rigid limit, force balance, live changes,
 and the mean-field extension.
 

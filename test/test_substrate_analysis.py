@@ -1,4 +1,4 @@
-"""mc_analyze reads a recorded compliant_substrate switch (issue 11): the start value from the
+"""mc_analyze reads a recorded compliant_substrate switch: the start value from the
 mc_ros record, a live switch on /parameter_events cuts a segment, and the prediction of each
 segment uses the substrate."""
 

@@ -1,4 +1,4 @@
-"""sim_node with the compliant substrate (issue 11): compliant_substrate is a BOOL parameter,
+"""sim_node with the compliant substrate: compliant_substrate is a BOOL parameter,
 switching it and k_s live is applied from the next sample and recorded on /parameter_events
 (as BOOL and DOUBLE), and bad values are refused with a reason."""
 
