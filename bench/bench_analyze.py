@@ -16,7 +16,10 @@ side on the same file (best of ``--repeat``):
   --no-ensemble``); the first repeat runs with an empty prediction cache (cold), later ones
   warm;
 * unless ``--no-ensemble``: once more with the stochastic ensemble (its default budget), and
-  the extra time it took.
+  the extra time it took;
+* unless ``--no-stochastic``: a 30 s recording of the node's default (the stochastic kernel,
+  written by ``record_session``): analysed without the ensemble, cold (the population model
+  and its linear-noise approximation) and warm, and with the ensemble.
 
 The last line is the summary.
 
@@ -109,6 +112,48 @@ def time_iter_messages(mcap_path: Path, log_time_order: bool = False) -> tuple[f
     return time.perf_counter() - t0, n
 
 
+def stochastic_30s(ensemble: bool) -> str:
+    """mc_analyze of a 30 s recording of the node's default (the stochastic kernel, written
+    as sim_node records it by record_session and read back): without the ensemble cold (the
+    population model and its linear-noise approximation computed) and warm (cached), and
+    with the ensemble (its default budget). Returns the summary's part."""
+    from mc_ros.core.params import load_params
+    from mc_ros.offline.analysis import analyze, load_recording
+    from mc_ros.offline.session import record_session
+
+    p = load_params("stochastic_cycles")[0]
+    tmp = Path(tempfile.mkdtemp(prefix="bench_analyze_30s_"))
+    try:
+        bag = tmp / "default30"
+        record_session(bag, p, [], duration=30.0, model="stochastic", seed=7)
+        rec = load_recording(bag)
+        times = []
+        for _ in range(2):
+            t0 = time.perf_counter()
+            seg = analyze(rec, ensemble=False).segments[0]
+            times.append(time.perf_counter() - t0)
+        line = (
+            f"30 s default recording: analyze without the ensemble {times[0]:.2f} s cold "
+            f"(population model + LNA), {times[1]:.2f} s warm; population verdict "
+            f"{seg.agrees_population}"
+        )
+        if ensemble:
+            t0 = time.perf_counter()
+            res = analyze(rec)
+            t_e = time.perf_counter() - t0
+            s0 = res.segments[0]
+            line += (
+                f"; with the ensemble {t_e:.2f} s ({s0.predicted_stochastic['runs_finished']} "
+                f"runs, ensemble verdict {s0.agrees_stochastic}) = {t_e / times[1]:.1f} x warm"
+            )
+        print(line, flush=True)
+        return f"; 30 s default: {times[1]:.2f} s warm without, " + (
+            f"{t_e:.2f} s with the ensemble" if ensemble else "ensemble skipped"
+        )
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=3600.0)
@@ -118,6 +163,11 @@ def main() -> int:
         "--no-ensemble",
         action="store_true",
         help="skip the extra measurement with the stochastic ensemble",
+    )
+    ap.add_argument(
+        "--no-stochastic",
+        action="store_true",
+        help="skip mc_analyze of a 30 s recording of the node's default",
     )
     args = ap.parse_args()
 
@@ -190,6 +240,8 @@ def main() -> int:
                 flush=True,
             )
             extra = f"; with the ensemble +{t_ens - warm:.2f} s"
+        if not args.no_stochastic:
+            extra += stochastic_30s(not args.no_ensemble)
         ok = load <= 1.5 * ref and t_cold < 5.0
         print(
             f"SUMMARY {args.seconds:g} s @ 200 Hz: load {load:.2f} s = {load / ref:.2f} x "

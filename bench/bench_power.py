@@ -12,7 +12,9 @@ does, with the *claimed* parameters (the point's own):
   sim_node's free start, 200 Hz; sim_node's data is the simulator's), analysed through
   ``recording_from_arrays`` + ``analyze`` -- the path of a bag read back by
   ``load_recording``, without writing the bag;
-* ``agrees_population`` is the verdict of ``analyze`` itself (no ensemble);
+* ``agrees_population`` is the verdict of ``analyze`` itself without the ensemble (the
+  finite-size bias allowed for), and again with the ensemble below (the bias measured by its
+  runs);
 * ``agrees_stochastic`` is ``agreement_stochastic`` of that segment against an ensemble of
   ``--runs`` kernel runs at the claimed parameters, drawn from the true row's recordings
   (without the recording itself): those are exactly the runs the ensemble would make (the
@@ -109,10 +111,15 @@ def analyse(arrays: dict[str, np.ndarray], claimed: Params, seed: int):
     return analyze(rec, ensemble=False, keep_data=True).segments[0]
 
 
-def ensemble_verdict(seg, pool: list, skip: int | None, runs: int, rng) -> bool | None:
-    """agrees_stochastic of ``seg`` against ``runs`` members of ``pool`` (observed kernel
-    runs at the claimed parameters), drawn without ``pool[skip]``."""
+def ensemble_verdicts(
+    seg, pool: list, skip: int | None, runs: int, rng
+) -> tuple[bool | None, bool | None]:
+    """(agrees_stochastic, agrees_population with the ensemble) of ``seg`` against ``runs``
+    members of ``pool`` (observed kernel runs at the claimed parameters), drawn without
+    ``pool[skip]``: the ensemble's verdict, and the population verdict with the finite-size
+    bias measured by those runs."""
     from mc_ros.offline.analysis.ensemble import agreement_stochastic, run_of, summarise_runs
+    from mc_ros.offline.analysis.population import agreement_population
 
     idx = [i for i in range(len(pool)) if i != skip]
     pick = rng.choice(idx, size=min(runs, len(idx)), replace=False)
@@ -125,7 +132,8 @@ def ensemble_verdict(seg, pool: list, skip: int | None, runs: int, rng) -> bool 
         duration_s=dur,
         transient_s=seg.transient_s,
     )
-    return agreement_stochastic(seg, pred)[0]
+    pop = agreement_population(seg, seg.predicted_population, None, pred)[0]
+    return agreement_stochastic(seg, pred)[0], pop
 
 
 def row_line(label: str, verdicts: dict[str, list[bool | None]]) -> str:
@@ -176,14 +184,27 @@ def main(argv: list[str] | None = None) -> int:
         print(
             "  disagreement rate (true row: false alarms; others: detections), 95 % Clopper-Pearson"
         )
-        print(f"  {'row':<12s} {'population':<30s}  {'ensemble':<30s}")
+        print(
+            f"  {'row':<12s} {'population, --no-ensemble':<30s}  "
+            f"{'population, ensemble bias':<30s}  {'ensemble':<30s}"
+        )
         for label, _ in rows:
             pop = [s.agrees_population for s in segs[label]]
-            ens = [
-                ensemble_verdict(s, pool, i if label == "true" else None, a.runs, rng)
+            both = [
+                ensemble_verdicts(s, pool, i if label == "true" else None, a.runs, rng)
                 for i, s in enumerate(segs[label])
             ]
-            print(row_line(label, {"population": pop, "ensemble": ens}), flush=True)
+            print(
+                row_line(
+                    label,
+                    {
+                        "population": pop,
+                        "population_ens": [b[1] for b in both],
+                        "ensemble": [b[0] for b in both],
+                    },
+                ),
+                flush=True,
+            )
     print(f"[{time.perf_counter() - t_start:.0f} s]")
     return 0
 

@@ -147,7 +147,12 @@ def test_predicted_population_is_what_mc_stability_prints(default_doc):
         timeout=120,
     )
     assert out.returncode == 0, out.stderr
-    assert seg["predicted_population"] == _finite(json.loads(out.stdout))
+    # plus the linear-noise prediction for the analysed duration (``noise``)
+    pop = {k: v for k, v in seg["predicted_population"].items() if k not in ("noise", "noise_note")}
+    assert pop == _finite(json.loads(out.stdout))
+    noise = seg["predicted_population"]["noise"]
+    assert noise["duration_s"] == pytest.approx(seg["end"] - seg["analysed_from"])
+    assert noise["readouts"]["traction"]["se_of_mean"] > 0
     assert seg["predicted_population"]["theory"] == "population"
     assert seg["predicted_population"]["coefficients"] is None
 

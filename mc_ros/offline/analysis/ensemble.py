@@ -123,8 +123,12 @@ class _Run:
     values: dict[str, float | None]
 
 
-def _one_run(p: Params, seed: int, n: int, dt: float, rule, budget_s: float) -> _Run | None:
-    """One kernel run of ``n`` samples analysed as a recording; None if out of budget."""
+def _one_run(
+    p: Params, seed: int, n: int, dt: float, rule, budget_s: float, keep: dict | None = None
+) -> _Run | None:
+    """One kernel run of ``n`` samples analysed as a recording; None if out of budget.
+    ``keep``: filled with the run's analysed arrays (``t``, ``x_c``, ``traction``) and the
+    Welch spectrum of its x_c and traction (``f``, ``x_c_psd``, ``traction_psd``)."""
     from mc_ros.sim import StochasticSimulator
 
     sim = StochasticSimulator(p, seed=seed, sample_period=dt)
@@ -143,7 +147,27 @@ def _one_run(p: Params, seed: int, n: int, dt: float, rule, budget_s: float) -> 
     obs = observe(
         rec, b["start"], b["end"], b["parameters"], rule, transient_s=tr, last=len(bounds) == 1
     )
+    if keep is not None:
+        _keep_arrays(obs.data, dt, keep)
     return run_of(obs, seed)
+
+
+def _keep_arrays(data: dict, dt: float, keep: dict) -> None:
+    """The report's share of a run: its analysed t, x_c, traction and their Welch spectra."""
+    from mc_ros.offline.analysis.signals import welch_psd
+
+    t = data.get("t")
+    if t is None or t.size < 16:
+        return
+    keep.update({k: data[k] for k in ("t", "x_c", "traction") if k in data})
+    for role in ("x_c", "traction"):
+        x = data.get(role)
+        if x is None or x.size != t.size:
+            continue
+        xx = x - np.polyval(np.polyfit(t - t[0], x, 1), t - t[0])
+        f, P, _ = welch_psd(xx, 1.0 / dt)
+        keep["f"] = f
+        keep[f"{role}_psd"] = P
 
 
 def run_of(obs, seed: int) -> _Run:
@@ -165,11 +189,13 @@ def predict_stochastic(
     runs: int = DEFAULT_RUNS,
     sample_period: float,
     recording_seed: int | None = None,
+    keep: list[dict] | None = None,
 ) -> dict:
     """The ``predicted_stochastic`` object of a segment (``seg``: a
     :class:`~mc_ros.offline.analysis.segments.Segment`) within ``share_s`` seconds of
     ``budget``. Raises :class:`~mc_ros.core.params.ParameterError` for parameters the kernel
-    cannot run (non-integral N_m or N_c)."""
+    cannot run (non-integral N_m or N_c). ``keep``: a list that receives, per finished run,
+    its arrays and spectra (for the report's figures; not in the JSON)."""
     p = Params.from_mapping(seg.parameters, ignore=())
     length = min(seg.end - seg.start, MAX_RUN_S)
     n = max(1, int(math.floor(length / sample_period + 1e-9)))
@@ -181,10 +207,13 @@ def predict_stochastic(
         left = min(budget.left, share_s - (time.monotonic() - t0))
         if left <= 0:
             break
-        r = _one_run(p, seed, n, sample_period, run_rule, left)
+        kept: dict | None = {} if keep is not None else None
+        r = _one_run(p, seed, n, sample_period, run_rule, left, kept)
         if r is None:
             break
         done.append(r)
+        if keep is not None and kept:
+            keep.append(kept)
     wall = time.monotonic() - t0
     out: dict[str, Any] = {
         "runs": len(seeds),

@@ -25,6 +25,10 @@ __all__ = ["predict_noise", "noise_result", "lna_psd", "variance_se", "band_dof"
 #: the read-outs the verdict compares (the LNA has also x_c, y, substrate_displacement)
 READOUTS = ("traction", "n_m", "n_c")
 _MISSING = "the linear-noise approximation (mc_ros.core.population.noise) is not installed"
+#: the population grid's resolution of the LNA here: a third of the cost of the default 1.0;
+#: at the node's default the std and the standard error of a 28 s mean of traction, n_m and
+#: n_c agree with resolution 1.0 to 4 digits
+RESOLUTION = 0.5
 
 
 @functools.lru_cache(maxsize=128)
@@ -35,7 +39,7 @@ def _cached(key: tuple) -> tuple[Any, str | None]:
         return None, _MISSING
     p = Params.from_mapping(dict(key), ignore=())
     try:
-        res = noise_analysis(p)
+        res = noise_analysis(p, resolution=RESOLUTION)
     except Exception as exc:  # noqa: BLE001 - reported as the reason, never a traceback
         return None, f"the linear-noise approximation failed here: {type(exc).__name__}: {exc}"
     if not getattr(res, "valid", False):

@@ -164,10 +164,17 @@ def _p_normal(z: float) -> float:
     return float(math.erfc(abs(z) / math.sqrt(2)))
 
 
-def _mean_tests(seg, pred: dict) -> dict[str, dict]:
-    """The means of traction, n_m, n_c against the stable steady state: z = (|observed -
-    predicted| - allowance) / SE, allowance = the finite-size bias at the segment's scale
-    (:func:`bias_allowance`), SE the standard error of the mean; two-sided normal p."""
+#: fewest finished ensemble runs whose mean measures the finite-size bias
+MIN_BIAS_RUNS = 4
+
+
+def _mean_tests(seg, pred: dict, ensemble: dict | None = None) -> dict[str, dict]:
+    """The means of traction, n_m, n_c against the stable steady state plus the theory's
+    finite-size bias, two-sided normal p. The bias is measured by the ensemble's kernel runs
+    at the segment's parameters when at least :data:`MIN_BIAS_RUNS` finished (``bias_source:
+    ensemble``: z = |observed - run mean| / (SE sqrt(1 + 1/n))), else allowed for
+    (``allowance``: z = (|observed - predicted| - allowance) / SE, allowance =
+    :func:`bias_allowance`); SE the standard error of the mean."""
     fp = pred.get("fixed_point") or {}
     se = _standard_errors(seg, pred)
     out: dict[str, dict] = {}
@@ -177,16 +184,30 @@ def _mean_tests(seg, pred: dict) -> dict[str, dict]:
         if st is None or st.mean is None or want is None:
             continue
         s_q, source = se[q]
-        allow = rel * abs(want)
-        excess = max(0.0, abs(st.mean - want) - allow)
-        z = excess / s_q if s_q else (math.inf if excess > 0 else 0.0)
+        spread = (ensemble or {}).get(q) or {}
+        n = int(spread.get("n") or 0)
+        if n >= MIN_BIAS_RUNS and spread.get("mean") is not None:
+            if s_q is None:
+                s_q, source = spread.get("std"), "ensemble"
+            bias = float(spread["mean"]) - want
+            s_tot = s_q * math.sqrt(1 + 1 / n) if s_q else None
+            allow = 0.0
+            excess = abs(st.mean - want - bias)
+            bias_source = "ensemble"
+        else:
+            bias, s_tot, bias_source = None, s_q, "allowance"
+            allow = rel * abs(want)
+            excess = max(0.0, abs(st.mean - want) - allow)
+        z = excess / s_tot if s_tot else (math.inf if excess > 0 else 0.0)
         out[q] = {
             "observed": st.mean,
             "predicted": want,
+            "bias": bias,
+            "bias_source": bias_source,
             "allowance": allow,
-            "standard_error": s_q,
+            "standard_error": s_tot,
             "standard_error_source": source,
-            "tolerance": allow + 3.0 * (s_q or 0.0),
+            "tolerance": allow + 3.0 * (s_tot or 0.0),
             "z": z,
             "p_value": _p_normal(z) if math.isfinite(z) else 0.0,
         }
@@ -252,8 +273,8 @@ def agreement_population(
     """(agrees_population, agreement_population) of a segment (docs/analysis.md): the class
     check (:func:`expected_population_classes`, charged :data:`CLASS_ALPHA`) and, at a stable
     steady state, the tests of the means, standard deviations and spectrum, combined by Holm
-    at :data:`FAMILY_ALPHA` - :data:`CLASS_ALPHA`. ``ensemble`` is not used (kept for
-    callers)."""
+    at :data:`FAMILY_ALPHA` - :data:`CLASS_ALPHA`. ``ensemble`` (``predicted_stochastic``):
+    its runs' means measure the finite-size bias of the means."""
     if pred is None:
         return None, {
             "class": None,
@@ -272,7 +293,7 @@ def agreement_population(
         }
     cls_ok = seg.observed_class in expected
     stable = pred.get("phase") in (Phase.S, Phase.SS)
-    means = _mean_tests(seg, pred) if stable else {}
+    means = _mean_tests(seg, pred, ensemble) if stable else {}
     tests = {f"mean_{q}": m for q, m in means.items()}
     tests.update(_fluctuation_tests(seg, pred) if stable else {})
     alpha = FAMILY_ALPHA - CLASS_ALPHA
@@ -311,11 +332,15 @@ def _note(
     if tr:
         rel = tr["observed"] / tr["predicted"] - 1 if tr["predicted"] else math.nan
         se = tr["standard_error"]
+        bias = (
+            f"finite-size bias {tr['bias'] * 1e12:+.2g} pN from the ensemble's runs"
+            if tr["bias_source"] == "ensemble"
+            else f"bias allowance {tr['allowance'] * 1e12:.2g} pN"
+        )
         parts.append(
             f"traction {tr['predicted'] * 1e12:.3g} pN, observed mean "
-            f"{tr['observed'] * 1e12:.3g} pN ({100 * rel:+.0f} %; bias allowance "
-            f"{tr['allowance'] * 1e12:.2g} pN, SE {se * 1e12 if se else math.nan:.2g} pN "
-            f"from {tr['standard_error_source']})"
+            f"{tr['observed'] * 1e12:.3g} pN ({100 * rel:+.0f} %; {bias}, SE "
+            f"{se * 1e12 if se else math.nan:.2g} pN from {tr['standard_error_source']})"
         )
     bad = [k for k, v in tests.items() if not v["ok"]]
     if bad:

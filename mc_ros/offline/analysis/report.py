@@ -199,17 +199,64 @@ def _portrait(seg: Segment, out: Path, plt, mf) -> str | None:
     return _save(fig, out, f"segment_{seg.index}_portrait.png")
 
 
+def _lna(seg: Segment, f: np.ndarray, role: str) -> np.ndarray | None:
+    """The population model's LNA spectrum of ``role`` at ``f`` (None without it)."""
+    if not (seg.predicted_population or {}).get("noise"):
+        return None
+    from mc_ros.offline.analysis.fluctuations import lna_psd
+
+    try:
+        p = Params.from_mapping(seg.parameters, ignore=())
+        return lna_psd(p, max(seg.end - seg.analysed_from, 1.0), f, role)
+    except Exception:  # noqa: BLE001 - a figure without the overlay
+        return None
+
+
+def _spectrum_panel(ax, seg: Segment, role: str, t: np.ndarray, x: np.ndarray) -> float:
+    """One panel: the recorded Welch spectrum of ``role``, the ensemble's 5-95 % spread and
+    the LNA's S(f); returns the highest frequency shown."""
+    _, unit, scale = _LABELS[role]
+    dt = float(np.median(np.diff(t)))
+    xx = x - np.polyval(np.polyfit(t - t[0], x, 1), t - t[0])
+    f, P, _ = welch_psd(xx, 1.0 / dt)
+    pos = f > 0
+    ax.semilogy(
+        f[pos], np.maximum(P[pos], 1e-300) * scale**2, lw=0.8, color="k", label=f"recorded {role}"
+    )
+    runs = [r[f"{role}_psd"] for r in seg.ensemble_runs if f"{role}_psd" in r]
+    runs = [r for r in runs if r.size == P.size]
+    if len(runs) >= 2:
+        lo, hi = np.percentile(np.array(runs), [5.0, 95.0], axis=0)
+        ax.fill_between(
+            f[pos],
+            np.maximum(lo[pos], 1e-300) * scale**2,
+            np.maximum(hi[pos], 1e-300) * scale**2,
+            color="C0",
+            alpha=0.25,
+            lw=0,
+            label=f"ensemble 5-95 % ({len(runs)} runs)",
+        )
+    S = _lna(seg, f[pos], role)
+    if S is not None:
+        ax.semilogy(f[pos], S * scale**2, color="m", lw=1.3, label="population LNA S(f)")
+    ax.set_ylabel(f"PSD of {role} [{unit}²/Hz]" if unit else f"PSD of {role} [1/Hz]")
+    return float(f[-1])
+
+
 def _spectrum(seg: Segment, out: Path, plt) -> str | None:
     d = seg.data
     if "x_c" not in d or d["x_c"].size < 16:
         return None
     t, x = d["t"], d["x_c"]
-    dt = float(np.median(np.diff(t)))
-    xx = x - np.polyval(np.polyfit(t - t[0], x, 1), t - t[0])
-    f, P, _ = welch_psd(xx, 1.0 / dt)
-    fig, ax = plt.subplots(figsize=(6, 3.6))
-    pos = f > 0
-    ax.semilogy(f[pos], np.maximum(P[pos], 1e-300) * 1e18, lw=0.8, color="k", label="recorded x_c")
+    has_tr = "traction" in d and d["traction"].size == t.size
+    fig, axes = plt.subplots(
+        2 if has_tr else 1, 1, figsize=(6, 6.4 if has_tr else 3.6), squeeze=False, sharex=True
+    )
+    ax = axes[0, 0]
+    f_last = _spectrum_panel(ax, seg, "x_c", t, x)
+    if has_tr:
+        _spectrum_panel(axes[1, 0], seg, "traction", t, d["traction"])
+        axes[1, 0].legend(fontsize=7)
     st = seg.stats.get("x_c")
     if st and st.frequency_hz:
         ax.axvline(st.frequency_hz, color="C0", lw=1, label=f"observed {st.frequency_hz:.3g} Hz")
@@ -243,32 +290,72 @@ def _spectrum(seg: Segment, out: Path, plt) -> str | None:
         ]
         or [10.0]
     )
-    ax.set_xlim(0, min(f[-1], max(5 * fmax, 5.0)))
-    ax.set_xlabel("f [Hz]")
-    ax.set_ylabel("PSD of x_c [nm²/Hz]")
+    ax.set_xlim(0, min(f_last, max(5 * fmax, 5.0)))
+    axes[-1, 0].set_xlabel("f [Hz]")
     ax.set_title(f"segment {seg.index}: power spectrum", fontsize=9)
     ax.legend(fontsize=7)
     return _save(fig, out, f"segment_{seg.index}_spectrum.png")
 
 
+def _population_band(seg: Segment) -> tuple[float, float] | None:
+    """(mean, predicted SD) of the traction [N]: the population model's steady state and its
+    LNA standard deviation, or None."""
+    pop = seg.predicted_population or {}
+    fp = pop.get("fixed_point") or {}
+    tr = ((pop.get("noise") or {}).get("readouts") or {}).get("traction") or {}
+    if fp.get("traction") is None or not tr.get("std"):
+        return None
+    return float(fp["traction"]), float(tr["std"])
+
+
 def _comparison(seg: Segment, out: Path, plt, mf, model: str | None) -> str | None:
+    """The recorded x_c beside the mean-field x_c; with traction, below: the recorded
+    traction beside one ensemble run, both with the population mean +- predicted SD band."""
     d = seg.data
     if "x_c" not in d or d["x_c"].size < 2:
         return None
     span = _window(seg)
     t, x = d["t"], d["x_c"]
     m = t >= t[-1] - span
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.4), sharey=True)
-    axes[0].plot(t[m] - t[m][0], x[m] * 1e9, lw=0.8, color="k")
-    axes[0].set_title(f"recorded ({model or 'unknown model'}), segment {seg.index}", fontsize=9)
+    run = seg.ensemble_runs[0] if seg.ensemble_runs else {}
+    band = _population_band(seg)
+    second = "traction" in d and d["traction"].size == t.size and (run or band)
+    fig, axes = plt.subplots(
+        2 if second else 1, 2, figsize=(10, 6.4 if second else 3.4), squeeze=False
+    )
+    axes[0, 0].plot(t[m] - t[m][0], x[m] * 1e9, lw=0.8, color="k")
+    axes[0, 0].set_title(f"recorded ({model or 'unknown model'}), segment {seg.index}", fontsize=9)
     if mf is not None:
         tm = mf[0] - mf[0][0]
         mm = tm <= span
-        axes[1].plot(tm[mm], mf[1][mm] * 1e9, lw=1.2, color="C1")
-    axes[1].set_title("mean field, same parameters", fontsize=9)
-    for ax in axes:
-        ax.set_xlabel("t [s]")
-    axes[0].set_ylabel("x_c [nm]")
+        axes[0, 1].plot(tm[mm], mf[1][mm] * 1e9, lw=1.2, color="C1")
+    axes[0, 1].set_title("mean field, same parameters", fontsize=9)
+    axes[0, 1].sharey(axes[0, 0])
+    axes[0, 0].set_ylabel("x_c [nm]")
+    if second:
+        span2 = min(10.0, float(t[-1] - t[0]))
+        m2 = t >= t[-1] - span2
+        axes[1, 0].plot(t[m2] - t[m2][0], d["traction"][m2] * 1e12, lw=0.7, color="k")
+        axes[1, 0].set_title("recorded traction", fontsize=9)
+        if run and "traction" in run and run["t"].size > 1:
+            rt = run["t"]
+            k = rt >= rt[-1] - span2
+            axes[1, 1].plot(rt[k] - rt[k][0], run["traction"][k] * 1e12, lw=0.7, color="C0")
+            axes[1, 1].set_title("one ensemble run (the kernel, same parameters)", fontsize=9)
+        else:
+            axes[1, 1].set_title("no ensemble run", fontsize=9)
+        axes[1, 1].sharey(axes[1, 0])
+        for ax in axes[1]:
+            if band is not None:
+                mu, sd = band
+                ax.axhspan((mu - sd) * 1e12, (mu + sd) * 1e12, color="m", alpha=0.15, lw=0)
+                ax.axhline(mu * 1e12, color="m", lw=1.0, label="population mean ± LNA SD")
+                ax.legend(fontsize=7, loc="lower right")
+            ax.set_xlabel("t [s]")
+        axes[1, 0].set_ylabel("traction [pN]")
+    else:
+        for ax in axes[0]:
+            ax.set_xlabel("t [s]")
     return _save(fig, out, f"segment_{seg.index}_comparison.png")
 
 

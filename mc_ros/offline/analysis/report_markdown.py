@@ -112,6 +112,7 @@ def _theories(seg: Segment) -> list[str]:
             f"({_yes_no(seg.agrees_population)}): "
             f"{seg.agreement_population.get('note')}."
         )
+        lines += _population_tests(seg)
         lines.append("")
         ens = seg.predicted_stochastic
         head = (
@@ -124,6 +125,32 @@ def _theories(seg: Segment) -> list[str]:
             f"Stochastic ensemble: {head}; agreement "
             f"({_yes_no(seg.agrees_stochastic)}): "
             f"{seg.agreement_stochastic.get('note')}."
+        )
+    return lines
+
+
+def _population_tests(seg: Segment) -> list[str]:
+    """The population verdict's tests (``agreement_population.tests``) as a table, and the
+    LNA's standard errors (``predicted_population.noise``)."""
+    tests = seg.agreement_population.get("tests") or {}
+    if not tests:
+        return []
+    lines = [
+        "",
+        f"Population tests (Holm, family-wise {100 * seg.agreement_population['family_alpha']:g}"
+        f" %, the class check {100 * seg.agreement_population['class_alpha']:g} % of it):",
+        "",
+        "| test | observed | predicted | allowance | SE | p | ok |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, v in tests.items():
+        scale = 1e12 if "traction" in name and not name.startswith("spectrum") else 1.0
+        se = v.get("standard_error", v.get("standard_error_log"))
+        se_scale = scale if "standard_error" in v else 1.0
+        lines.append(
+            f"| {name} | {_fmt(v.get('observed'), scale)} | {_fmt(v.get('predicted'), scale)} | "
+            f"{_fmt(v.get('allowance'), scale if name.startswith('mean') else 1.0)} | "
+            f"{_fmt(se, se_scale)} | {_fmt(v['p_value'], 1, 3)} | {_yes_no(v['ok'])} |"
         )
     return lines
 

@@ -62,6 +62,8 @@ class Segment:
     agreement_population: dict = field(default_factory=dict)
     #: the ensemble of the stochastic kernel at the segment's parameters, its agreement
     predicted_stochastic: dict | None = None
+    #: the ensemble's runs for the report (arrays and spectra; with keep_data only)
+    ensemble_runs: list[dict] = field(default_factory=list, repr=False)
     agrees_stochastic: bool | None = None
     agreement_stochastic: dict = field(default_factory=dict)
 
@@ -205,7 +207,9 @@ def analyze(
                 seg.observed_class, seg.stats, seg.predicted, rec.model, rule, seg.evidence
             )
             if budget is not None:
-                _stochastic(seg, rec, rule, budget, len(segments) - i, ensemble_runs, warnings)
+                _stochastic(
+                    seg, rec, rule, budget, len(segments) - i, ensemble_runs, warnings, keep_data
+                )
             else:
                 seg.agreement_stochastic = {
                     "class": None,
@@ -223,6 +227,7 @@ def analyze(
             }
         if not keep_data:
             seg.data = {}
+            seg.ensemble_runs = []
     a = Analysis(recording=rec, segments=segments, rule=rule, warnings=warnings)
     if budget is not None:
         a.ensemble = {
@@ -250,9 +255,11 @@ def _stochastic(
     left: int,
     runs: int,
     warnings: list[str],
+    keep_data: bool = False,
 ) -> None:
     """The segment's stochastic ensemble and its agreement, within its share of ``budget``
-    (what is left over the ``left`` segments still to do)."""
+    (what is left over the ``left`` segments still to do); ``keep_data``: keep its runs'
+    arrays and spectra in ``seg.ensemble_runs`` (the report's figures)."""
     from mc_ros.core.params import ParameterError
 
     t = seg.data.get("t")
@@ -280,6 +287,7 @@ def _stochastic(
             runs=runs,
             sample_period=dt,
             recording_seed=rec.seed,
+            keep=seg.ensemble_runs if keep_data else None,
         )
     except ParameterError as exc:
         seg.agreement_stochastic = {
