@@ -81,6 +81,9 @@ class SampleWriter(ABC):
     """What mc_simulate writes its output through: made from ``(path, info)``, ``write``
     each batch of samples, ``parameter_change`` at each scheduled change, ``close`` at the end."""
 
+    #: what the summary line names when it is not the ``--out`` path (a bag's directory)
+    written: Path | None = None
+
     @abstractmethod
     def __init__(self, path: Path, info: dict) -> None:
         """Open ``path``; ``info`` holds params, params_si, model, seed, sample_period."""
@@ -343,7 +346,7 @@ def run(args) -> dict:
         "regime": sim.regime,
         "means": means,
         "events": events,
-        "out": str(getattr(writer, "written", out)) if out else None,
+        "out": str(writer.written or out) if writer is not None else None,
     }
 
 
