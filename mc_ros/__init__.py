@@ -76,7 +76,7 @@ else:  # at run time only, so that a type checker still flags a name the front d
             raise AttributeError(f"module 'mc_ros' has no attribute {name!r}") from None
         import importlib
 
-        value = vars(importlib.import_module(module))[name]
+        value = getattr(importlib.import_module(module), name)  # a lazy package's too
         globals()[name] = value
         return value
 

@@ -14,26 +14,70 @@
 See docs/recording.md for the layout and the API.
 """
 
-from mc_ros.bag import cdr
-from mc_ros.bag.msgdefs import (
-    message_definition,
-    qos_profile_dict,
-    qos_profiles_yaml,
-    type_description_hash,
-)
-from mc_ros.bag.parameter_events import parameter_event_cdr
-from mc_ros.bag.reader import Bag, ParameterChange, Recovery, Reset, TopicData, read_bag
-from mc_ros.bag.recorder import SessionRecorder, StreamBatch, StreamEncoder, write_samples
-from mc_ros.bag.repair import RepairReport, repair_bag
-from mc_ros.bag.streams import (
-    FLOAT64_TOPICS,
-    SAMPLE_TOPICS,
-    TRACTION_TOPIC,
-    resolve_topic,
-    sample_stamps,
-    stream_qos,
-)
-from mc_ros.bag.writer import RESET_METADATA, BagError, BagWriter, RecordingError, mc_ros_metadata
+from typing import TYPE_CHECKING
+
+from mc_ros.util.lazy import lazy_exports
+
+#: name -> the submodule that defines it, imported on first use (PEP 562): yaml, the
+#: reader and the writer load only when used.
+_EXPORTS: dict[str, str] = {
+    "message_definition": "msgdefs",
+    "qos_profile_dict": "msgdefs",
+    "qos_profiles_yaml": "msgdefs",
+    "type_description_hash": "msgdefs",
+    "parameter_event_cdr": "parameter_events",
+    "Bag": "reader",
+    "ParameterChange": "reader",
+    "Recovery": "reader",
+    "Reset": "reader",
+    "TopicData": "reader",
+    "read_bag": "reader",
+    "SessionRecorder": "recorder",
+    "StreamBatch": "recorder",
+    "StreamEncoder": "recorder",
+    "write_samples": "recorder",
+    "RepairReport": "repair",
+    "repair_bag": "repair",
+    "FLOAT64_TOPICS": "streams",
+    "SAMPLE_TOPICS": "streams",
+    "TRACTION_TOPIC": "streams",
+    "resolve_topic": "streams",
+    "sample_stamps": "streams",
+    "stream_qos": "streams",
+    "RESET_METADATA": "writer",
+    "BagError": "writer",
+    "BagWriter": "writer",
+    "RecordingError": "writer",
+    "mc_ros_metadata": "writer",
+}
+
+if TYPE_CHECKING:
+    from mc_ros.bag import cdr
+    from mc_ros.bag.msgdefs import (
+        message_definition,
+        qos_profile_dict,
+        qos_profiles_yaml,
+        type_description_hash,
+    )
+    from mc_ros.bag.parameter_events import parameter_event_cdr
+    from mc_ros.bag.reader import Bag, ParameterChange, Recovery, Reset, TopicData, read_bag
+    from mc_ros.bag.recorder import SessionRecorder, StreamBatch, StreamEncoder, write_samples
+    from mc_ros.bag.repair import RepairReport, repair_bag
+    from mc_ros.bag.streams import (
+        FLOAT64_TOPICS,
+        SAMPLE_TOPICS,
+        TRACTION_TOPIC,
+        resolve_topic,
+        sample_stamps,
+        stream_qos,
+    )
+    from mc_ros.bag.writer import (
+        RESET_METADATA,
+        BagError,
+        BagWriter,
+        RecordingError,
+        mc_ros_metadata,
+    )
 
 __all__ = [  # alphabetical
     "Bag",
@@ -66,3 +110,5 @@ __all__ = [  # alphabetical
     "type_description_hash",
     "write_samples",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, __all__)

@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
-from scipy.special import lambertw
 
 from mc_ros.core.limits import capped_exp as _exp
 from mc_ros.core.params import Dimensionless
@@ -50,6 +49,8 @@ def _n_c_max(d: Dimensionless):
 
     g'(n) = 0  <=>  (u - 1) e^(u - 1) = k_on / (e k_off) with u = a/n.
     """
+    from scipy.special import lambertw  # here: scipy.special loads on first use, not on import
+
     z = np.asarray(d.k_on / (np.e * d.k_off), dtype=float)
     return _a(d) / (1.0 + lambertw(z).real)
 
@@ -60,6 +61,8 @@ def saddle_node_N_c(d: Dimensionless):
     Obtained from Eq. (trans_nc0) together with its n_c0-derivative (Results); below N_c* no
     fixed point exists. Independent of v_u. Infinite-free: 0 when k_off = 0.
     """
+    from scipy.special import lambertw
+
     koff = np.asarray(d.k_off, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         z = d.k_on / (np.e * np.where(koff > 0, koff, 1.0))

@@ -10,7 +10,6 @@ import warnings
 
 import numpy as np
 
-from mc_ros.core.dynamics import lsoda
 from mc_ros.core.equations import LAWS, ode_rhs
 from mc_ros.core.fixed_points import fixed_point
 from mc_ros.core.limits import MEANFIELD_EXP_CAP
@@ -50,6 +49,8 @@ def _lsoda_odeint(fun, s0, t_eval, rtol, atol):
     """:func:`mc_ros.core.dynamics.lsoda` from t = 0 to each ``t_eval`` (> 0, ascending): the states
     there, or None if LSODA fails or returns a non-finite value (the caller falls back to Radau).
     """
+    from mc_ros.core.dynamics import lsoda  # here: scipy.integrate loads on the first run
+
     Y = lsoda(fun, s0, np.concatenate(([0.0], t_eval)), rtol, atol)
     if Y is None or not np.all(np.isfinite(Y)):
         return None

@@ -16,12 +16,11 @@ densities over (conservative remap; attached counts reduced to a lowered N_m / N
 from __future__ import annotations
 
 import copy
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mc_ros.core.params import ParameterError, Params
-from mc_ros.core.population.grid import PopulationError
-from mc_ros.core.population.system import System, make_system, remap_masses
 from mc_ros.sim.base import (
     DEFAULT_SAMPLE_PERIOD,
     GridSimulator,
@@ -31,6 +30,9 @@ from mc_ros.sim.base import (
     check_positive,
 )
 from mc_ros.sim.deadline import DeadlineChunks, with_deadline
+
+if TYPE_CHECKING:
+    from mc_ros.core.population.system import System
 
 __all__ = ["PopulationSimulator"]
 
@@ -64,6 +66,10 @@ class PopulationSimulator(DeadlineChunks, GridSimulator):
     # -- state -----------------------------------------------------------------------------
 
     def _build(self, p: Params) -> System:
+        # here: scipy (sparse, integrate) loads with the first system, not on import
+        from mc_ros.core.population.grid import PopulationError
+        from mc_ros.core.population.system import make_system
+
         try:
             return make_system(p, self.resolution)
         except PopulationError as exc:
@@ -173,6 +179,8 @@ def _carry_over(old: System, w: np.ndarray, new: System) -> tuple[np.ndarray, li
     """The state ``w`` of ``old`` on ``new``'s grids: motor and clutch masses remapped
     (cumulative mass), k_off = 0 <-> k_off > 0 through (n_c, S_c), attached counts capped at
     the new N_m / N_c; the filament velocity from the new force balance."""
+    from mc_ros.core.population.system import remap_masses
+
     notes: list[str] = []
     gm0, gm1 = old.ops.gm, new.ops.gm
     m = remap_masses(gm0.faces, w[: gm0.n], gm1.faces)
@@ -189,10 +197,13 @@ def _carry_over(old: System, w: np.ndarray, new: System) -> tuple[np.ndarray, li
     if new.koff0:
         z[nm1], z[nm1 + 1] = n_c * scale, S_c * scale
     elif not old.koff0:
-        z[nm1:] = scale * remap_masses(old.ops.gc.faces, w[gm0.n : old.nz], new.ops.gc.faces)
+        z[nm1:] = scale * remap_masses(
+            old.ops.clutch_grid.faces, w[gm0.n : old.nz], new.ops.clutch_grid.faces
+        )
     elif n_c > 0:  # all attached clutches at their mean extension
         x = S_c / n_c
-        j = int(np.clip(np.searchsorted(new.ops.gc.faces, x) - 1, 0, new.ops.gc.n - 1))
+        gc = new.ops.clutch_grid
+        j = int(np.clip(np.searchsorted(gc.faces, x) - 1, 0, gc.n - 1))
         z[nm1 + j] = n_c * scale
     return np.concatenate([z, [new.V_of(z)]]), notes
 

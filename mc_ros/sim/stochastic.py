@@ -9,11 +9,11 @@ import copy
 import math
 import time
 from collections import deque
+from types import ModuleType
 
 import numpy as np
 
 from mc_ros.core.params import ParameterError, Params
-from mc_ros.sim import kernel as _k
 from mc_ros.sim.base import (
     DEFAULT_SAMPLE_PERIOD,
     GridSimulator,
@@ -51,6 +51,14 @@ __all__ = ["StochasticSimulator", "DEFAULT_MAX_STEP"]
 
 #: Default accuracy setting of the stochastic kernel [s] (passes test_kernel_convergence).
 DEFAULT_MAX_STEP = 2.0e-4
+
+
+def _kernel() -> ModuleType:
+    """:mod:`mc_ros.sim.kernel`, imported on first use: numba loads with the first simulator,
+    not with this module."""
+    from mc_ros.sim import kernel
+
+    return kernel
 
 
 def _text(value) -> str:
@@ -119,10 +127,10 @@ class StochasticSimulator(GridSimulator):
     def _reset_model(self) -> None:
         N_m, N_c = self._counts(self._params)
         self._rng = np.random.Generator(np.random.PCG64(self.seed))
-        self._bm, self._ac, self._ist, self._fst = _k.new_state(
+        self._bm, self._ac, self._ist, self._fst = _kernel().new_state(
             N_m, N_c, clutches_bound=(self.initial == "bound")
         )
-        self._par = _k.pack_params(self._params, self.max_step, self.clamped)
+        self._par = _kernel().pack_params(self._params, self.max_step, self.clamped)
         self._alloc_scratch()
 
     def set_params(self, params: Params) -> list[str]:
@@ -147,7 +155,7 @@ class StochasticSimulator(GridSimulator):
             or int(self._ist[IST_N_C]) != n_c_before
         ):
             events += self._relax_substrate(x_s_before, t)
-        self._par = _k.pack_params(params, self.max_step, self.clamped)
+        self._par = _kernel().pack_params(params, self.max_step, self.clamped)
         self._alloc_scratch()
         return events
 
@@ -299,7 +307,7 @@ class StochasticSimulator(GridSimulator):
     def _kernel(self, seg: np.ndarray, rec: np.ndarray, max_stops: int = 0):
         """One kernel call over ``seg`` (modified in place when interrupted): (rows, s_stop)."""
         out = np.zeros((int(rec.sum()), len(OUT)))
-        irow, s_stop = _k.run_segments(
+        irow, s_stop = _kernel().run_segments(
             self._rng,
             self._par,
             self._bm,
@@ -391,5 +399,5 @@ class StochasticSimulator(GridSimulator):
             self._fst[FST_Z] = self._fst[FST_X]
         self._rng = np.random.Generator(np.random.PCG64())
         self._rng.bit_generator.state = copy.deepcopy(state["rng"])
-        self._par = _k.pack_params(self._params, self.max_step, self.clamped)
+        self._par = _kernel().pack_params(self._params, self.max_step, self.clamped)
         self._alloc_scratch()

@@ -29,17 +29,42 @@ a rigid substrate: ``compliant_substrate = true`` is reported in ``analyse``'s `
 
 from __future__ import annotations
 
-from mc_ros.core.population.analysis import (
-    THEORY,
-    analyse,
-    hopf_points_Nc,
-    hopf_points_vu,
-    phase_diagram,
-)
-from mc_ros.core.population.dynamics import Trajectory, integrate
-from mc_ros.core.population.grid import PopulationError
-from mc_ros.core.population.stability import classify_phase, stability
-from mc_ros.core.population.steady import SteadyState, clutch_steady_exact, steady_states
+import sys
+import types
+from typing import TYPE_CHECKING
+
+from mc_ros.util.lazy import lazy_exports
+
+#: name -> the module that defines it, imported on first use (PEP 562): scipy's sparse,
+#: optimize and integrate load only when the model is used, not with ``import``.
+_EXPORTS: dict[str, str] = {
+    "THEORY": "analysis",
+    "analyse": "analysis",
+    "hopf_points_Nc": "analysis",
+    "hopf_points_vu": "analysis",
+    "phase_diagram": "analysis",
+    "Trajectory": "dynamics",
+    "integrate": "dynamics",
+    "PopulationError": "grid",
+    "classify_phase": "stability",
+    "stability": "stability",
+    "SteadyState": "steady",
+    "clutch_steady_exact": "steady",
+    "steady_states": "steady",
+}
+
+if TYPE_CHECKING:
+    from mc_ros.core.population.analysis import (
+        THEORY,
+        analyse,
+        hopf_points_Nc,
+        hopf_points_vu,
+        phase_diagram,
+    )
+    from mc_ros.core.population.dynamics import Trajectory, integrate
+    from mc_ros.core.population.grid import PopulationError
+    from mc_ros.core.population.stability import classify_phase, stability
+    from mc_ros.core.population.steady import SteadyState, clutch_steady_exact, steady_states
 
 __all__ = [
     "analyse",
@@ -56,3 +81,19 @@ __all__ = [
     "PopulationError",
     "THEORY",
 ]
+
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, __all__)
+
+
+class _Package(types.ModuleType):
+    """This package's module: ``stability`` stays the function when the submodule of that name
+    loads (the import system sets the submodule as the parent's attribute)."""
+
+    def __setattr__(self, name: str, value: object) -> None:
+        if name == "stability" and isinstance(value, types.ModuleType):
+            value = value.stability
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package

@@ -20,26 +20,57 @@ shows: statistics, slips, class; used by ``segments`` and ``ensemble``), ``segme
 (``import mc_ros``).
 """
 
-from mc_ros.offline.analysis.classify import CLASSES, Rule, classify_signals, expected_classes
-from mc_ros.offline.analysis.inputs import (
-    ROLES,
-    Change,
-    Recording,
-    RecordingInputError,
-    Signal,
-    load_recording,
-    recording_from_arrays,
-)
-from mc_ros.offline.analysis.prediction import predict
-from mc_ros.offline.analysis.segments import (
-    Analysis,
-    Segment,
-    analyze,
-    segment_bounds,
-    transient_duration,
-)
-from mc_ros.offline.analysis.signals import SignalStats, signal_stats
-from mc_ros.offline.analysis.slips import Slips, detect_slips
+from typing import TYPE_CHECKING
+
+from mc_ros.util.lazy import lazy_exports
+
+#: name -> the submodule that defines it, imported on first use (PEP 562): the
+#: simulators, scipy and the theories load only when used.
+_EXPORTS: dict[str, str] = {
+    "CLASSES": "classify",
+    "Rule": "classify",
+    "classify_signals": "classify",
+    "expected_classes": "classify",
+    "ROLES": "inputs",
+    "Change": "inputs",
+    "Recording": "inputs",
+    "RecordingInputError": "inputs",
+    "Signal": "inputs",
+    "load_recording": "inputs",
+    "recording_from_arrays": "inputs",
+    "predict": "prediction",
+    "Analysis": "segments",
+    "Segment": "segments",
+    "analyze": "segments",
+    "segment_bounds": "segments",
+    "transient_duration": "segments",
+    "SignalStats": "signals",
+    "signal_stats": "signals",
+    "Slips": "slips",
+    "detect_slips": "slips",
+}
+
+if TYPE_CHECKING:
+    from mc_ros.offline.analysis.classify import CLASSES, Rule, classify_signals, expected_classes
+    from mc_ros.offline.analysis.inputs import (
+        ROLES,
+        Change,
+        Recording,
+        RecordingInputError,
+        Signal,
+        load_recording,
+        recording_from_arrays,
+    )
+    from mc_ros.offline.analysis.prediction import predict
+    from mc_ros.offline.analysis.segments import (
+        Analysis,
+        Segment,
+        analyze,
+        segment_bounds,
+        transient_duration,
+    )
+    from mc_ros.offline.analysis.signals import SignalStats, signal_stats
+    from mc_ros.offline.analysis.slips import Slips, detect_slips
 
 __all__ = [
     "analyze",
@@ -64,3 +95,5 @@ __all__ = [
     "Slips",
     "detect_slips",
 ]
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, __all__)

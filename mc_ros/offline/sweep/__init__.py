@@ -11,7 +11,27 @@ command line). Dask, xarray and zarr are imported only when a sweep runs.
 >>> ds.traction_mean.mean("seed")                                   # a map over the grid
 """
 
-from mc_ros.offline.sweep.grid import Axis, Grid, derive_seed, parse_axis
-from mc_ros.offline.sweep.run import PointSpec, Result, RunSpec, compute
+from typing import TYPE_CHECKING
+
+from mc_ros.util.lazy import lazy_exports
+
+#: name -> the submodule that defines it, imported on first use (PEP 562): the
+#: simulators and the analysis load only when used.
+_EXPORTS: dict[str, str] = {
+    "Axis": "grid",
+    "Grid": "grid",
+    "derive_seed": "grid",
+    "parse_axis": "grid",
+    "PointSpec": "run",
+    "Result": "run",
+    "RunSpec": "run",
+    "compute": "run",
+}
+
+if TYPE_CHECKING:
+    from mc_ros.offline.sweep.grid import Axis, Grid, derive_seed, parse_axis
+    from mc_ros.offline.sweep.run import PointSpec, Result, RunSpec, compute
 
 __all__ = ["Axis", "Grid", "parse_axis", "derive_seed", "RunSpec", "PointSpec", "Result", "compute"]
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, __all__)
