@@ -96,7 +96,7 @@ def mc_ros_metadata(
     ``settings``: the other (node) settings. ``topics``: role -> recorded topic name, e.g.
     ``{"traction": "/fa1/traction"}``. ``extra`` values are stored as JSON unless str.
     """
-    if params is not None and hasattr(params, "to_dict"):
+    if params is not None and not isinstance(params, Mapping):  # a Params
         params = params.to_dict()
     out: dict[str, str] = {"format": MC_ROS_FORMAT, "package_version": _package_version()}
     if params is not None:

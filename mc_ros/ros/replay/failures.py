@@ -84,7 +84,7 @@ class FailedPublishes:
                 refused += 1
                 if refused >= REFUSED_TRIES or pub.get_subscription_count() == 0:
                     return False
-            elif time.monotonic() - t_begin > 2.0 and not getattr(self, "_warned_long", 0):
+            elif time.monotonic() - t_begin > 2.0 and not self._warned_long:
                 self._warned_long = 1
                 say(
                     f"{track.out_name}: blocked for more than 2 s; a reliable subscriber "

@@ -71,6 +71,7 @@ class Player(FailedPublishes):
         self.stop = StopRequest(abort_on_second=True)
         self.rate = float(args.rate)
         self.blocked_count = 0
+        self._warned_long = 0
         self.blocked_s = 0.0
         self.blocked_topics: set[str] = set()
         self.published = 0
