@@ -151,6 +151,13 @@ def row_line(label: str, verdicts: dict[str, list[bool | None]]) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--recordings", type=int, default=20, help="recordings per row (>= 20)")
+    ap.add_argument(
+        "--true-recordings",
+        type=int,
+        default=None,
+        help="recordings of the true row (default --recordings; more narrow the false-alarm "
+        "rate's interval and enlarge the ensembles' pool)",
+    )
     ap.add_argument("--seconds", type=float, default=30.0, help="length of each recording [s]")
     ap.add_argument("--runs", type=int, default=8, help="ensemble runs per verdict")
     ap.add_argument("--points", nargs="+", default=list(points()), choices=list(points()))
@@ -171,7 +178,8 @@ def main(argv: list[str] | None = None) -> int:
         for label, truth in rows:
             t0 = time.perf_counter()
             out = []
-            for k in range(a.recordings):
+            count = (a.true_recordings or a.recordings) if label == "true" else a.recordings
+            for k in range(count):
                 seed = seed_of(name, label, k)
                 arr = recording(truth, seed, a.seconds, cache)
                 if not a.generate_only:

@@ -302,7 +302,9 @@ def agreement_population(
         v["ok"] = not rejected[k]
     for q, m in means.items():
         m["ok"] = tests[f"mean_{q}"]["ok"]
-    agrees = bool(cls_ok and all(v["ok"] for v in tests.values()))
+    agrees: bool | None = bool(cls_ok and all(v["ok"] for v in tests.values()))
+    if not cls_ok and (seg.evidence or {}).get("inconclusive"):
+        agrees = None  # too few cycles to tell the class: inconclusive, as the mean field's
     return agrees, {
         "class": cls_ok,
         "frequency": None,
