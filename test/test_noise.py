@@ -120,6 +120,10 @@ def test_se_of_mean(node_half):
     assert r.se_mean_s == pytest.approx(r.se_of_mean(T))
     assert r.se_of_mean(1e5) == pytest.approx(math.sqrt(r.psd_zero / (2 * 1e5)), rel=1e-3)
     assert r.psd_zero == pytest.approx(4 * r.correlation_time_s * r.std**2, rel=1e-9)
+    assert r.se_of_mean(1e-6) == pytest.approx(r.std, rel=1e-3)  # a short mean: one sample
+    T_short = [0.01, 0.1, 1.0, 3.0, 10.0, 30.0, 100.0]
+    se = [r.se_of_mean(T) for T in T_short]
+    assert all(a >= b for a, b in zip(se, se[1:]))  # falls with T
     with pytest.raises(ValueError):
         r.se_of_mean(0.0)
 

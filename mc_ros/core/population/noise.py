@@ -104,13 +104,22 @@ class ReadoutNoise:
     se_mean_s: float | None = None  #: se_of_mean(duration_s) if a duration was given
 
     def se_of_mean(self, duration_s: float) -> float:
-        """Standard error of the mean over ``duration_s`` seconds of the stationary process
-        (N5: 2/T a1 - 2/T^2 a2, about sqrt(G(0) / (2 T)) for T >> tau)."""
+        """Standard error of the mean over ``duration_s`` seconds of the stationary process:
+        N5, 2/T a1 - 2/T^2 a2 (about sqrt(G(0) / (2 T))), for T >= 10 sqrt(a2 / var);
+        for shorter T the exponential-correlation value with the same correlation time tau,
+        var 2 tau/T [1 - tau/T (1 - e^(-T/tau))] (-> std as T -> 0)."""
         T = float(duration_s)
         if not (math.isfinite(T) and T > 0):
             raise ValueError(f"duration_s = {duration_s!r} must be > 0 s")
-        v = 2.0 / T * self.mean_var_1 - 2.0 / T**2 * self.mean_var_2
-        return math.sqrt(min(max(v, 0.0), self.std**2))
+        var = self.std**2
+        if var <= 0:
+            return 0.0
+        if T >= 10.0 * math.sqrt(max(self.mean_var_2, 0.0) / var):
+            v = 2.0 / T * self.mean_var_1 - 2.0 / T**2 * self.mean_var_2
+        else:
+            u = self.correlation_time_s / T
+            v = var * 2.0 * u * (1.0 - u * (-math.expm1(-1.0 / u))) if u > 0 else 0.0
+        return math.sqrt(min(max(v, 0.0), var))
 
     def to_json(self) -> dict[str, Any]:
         return {
