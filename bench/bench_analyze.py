@@ -141,10 +141,11 @@ def stochastic_30s(ensemble: bool) -> str:
             t0 = time.perf_counter()
             res = analyze(rec)
             t_e = time.perf_counter() - t0
-            s0 = res.segments[0]
+            ens = res.segments[0].predicted_stochastic or {}  # None: the ensemble did not run
             line += (
-                f"; with the ensemble {t_e:.2f} s ({s0.predicted_stochastic['runs_finished']} "
-                f"runs, ensemble verdict {s0.agrees_stochastic}) = {t_e / times[1]:.1f} x warm"
+                f"; with the ensemble {t_e:.2f} s ({ens.get('runs_finished', 0)} "
+                f"runs, ensemble verdict {res.segments[0].agrees_stochastic}) = "
+                f"{t_e / times[1]:.1f} x warm"
             )
         print(line, flush=True)
         return f"; 30 s default: {times[1]:.2f} s warm without, " + (
