@@ -20,7 +20,7 @@ Conventions (written once): ``psd`` is one-sided in unit^2/Hz, G(f) = 2 S(2 pi f
 int_0^inf G df = variance; the correlation time is tau = int_0^inf R(t) dt / R(0) =
 G(0) / (4 var); the variance of a T-second mean is 2/T c^T (-A^-1) C c - 2/T^2 c^T A^-2 C c
 (exact up to terms ~ e^(-|lambda_1| T), lambda_1 the slowest rate; the first term is
-G(0) / (2 T)) (N5).
+G(0) / (2 T)) (N5); short means use the exponential form with the same tau.
 
 Public API: :func:`noise_analysis` ``(p, *, duration_s=None, resolution=None) ->``
 :class:`NoiseResult` (``valid``, ``reason``, ``readouts`` of :class:`ReadoutNoise`,
