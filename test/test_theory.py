@@ -136,8 +136,10 @@ def test_a_failed_population_point_says_why_in_the_same_fields():
 
 def test_capabilities_are_declared_and_an_absent_one_refuses_by_its_type():
     for theory in THEORIES.values():
-        assert theory.capabilities == ALL
-        assert all(theory.supports(c) for c in Capability if c)
+        # the linear-noise approximation is the population model's alone
+        want = ALL | (Capability.NOISE if theory.name == "population" else Capability.NONE)
+        assert theory.capabilities == want
+        assert all(theory.supports(c) == (c in want) for c in Capability if c)
 
     class SteadyOnly(Theory):
         """A theory offering steady states and nothing else (as a linear-noise analysis might
@@ -161,6 +163,7 @@ def test_capabilities_are_declared_and_an_absent_one_refuses_by_its_type():
         lambda: t.boundaries(p),
         lambda: t.phase_grid(p, {"N_c": [1.0, 2.0], "v_u": [1e-7, 2e-7]}),
         lambda: t.integrate(p),
+        lambda: t.noise(p),
     ):
         with pytest.raises(CapabilityError) as info:
             call()
