@@ -12,7 +12,9 @@
 See docs/analysis.md for the rules and the JSON schema. Modules: ``inputs`` (the recording as
 arrays), ``signals`` (per-signal statistics), ``slips`` (the load-and-fail slips of the
 traction), ``classify`` (the classification rule), ``prediction`` (the mean-field
-prediction), ``population`` (the population model's prediction), ``ensemble`` (the
+prediction), ``population`` (the population model's prediction and verdict),
+``fluctuations`` (its linear-noise approximation for a segment) and ``spectral_tests``
+(the verdict's tests of the standard deviations and the spectrum), ``ensemble`` (the
 stochastic kernel's ensemble), ``observe`` (segmentation, the transient and what a stretch
 shows: statistics, slips, class; used by ``segments`` and ``ensemble``), ``segments``
 (:func:`analyze`), ``report`` and ``report_markdown`` (figures and Markdown, matplotlib).
