@@ -25,6 +25,7 @@ import os
 import re
 import resource
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -83,14 +84,15 @@ def help_time(tree: Path, module: str, func: str) -> tuple[float, float]:
     return wall, cpu
 
 
-def import_time(tree: Path, module: str) -> float:
-    """The cumulative import time of ``module`` [s] (``-X importtime``)."""
+def import_time(tree: Path, module: str) -> tuple[float, float]:
+    """The cumulative import time of ``module`` [s] (``-X importtime``) and the CPU time of
+    that interpreter (user + sys [s], its start-up included)."""
     argv = [sys.executable, "-X", "importtime", "-c", f"import {module}"]
-    _, _, err = run_timed(argv, child_env(tree), tree)
+    _, cpu, err = run_timed(argv, child_env(tree), tree)
     for line in err.splitlines():
         parts = line.split("|")
         if len(parts) == 3 and parts[2].strip() == module:
-            return int(parts[1]) * 1e-6
+            return int(parts[1]) * 1e-6, cpu
     raise SystemExit(f"bench_startup: no import time for {module} in {tree}")
 
 
@@ -109,9 +111,10 @@ def measure(trees: dict[str, Path], scripts: dict[str, tuple[str, str]], repeat:
         for _ in range(repeat):
             for label, tree in trees.items():  # alternate: the load hits both alike
                 wall, cpu = help_time(tree, module, func)
-                imp = import_time(tree, module)
-                b = best.setdefault((name, label), [float("inf")] * 3)
-                b[0], b[1], b[2] = min(b[0], wall), min(b[1], cpu), min(b[2], imp)
+                imp, imp_cpu = import_time(tree, module)
+                b = best.setdefault((name, label), [float("inf")] * 4)
+                for i, v in enumerate((wall, cpu, imp, imp_cpu)):
+                    b[i] = min(b[i], v)
         print(f"  measured {name}", file=sys.stderr, flush=True)
     return best
 
@@ -122,6 +125,7 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=5, help="runs per script and tree (best of)")
     ap.add_argument("--only", nargs="*", metavar="NAME", help="these console scripts only")
     args = ap.parse_args()
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # a kill still removes the worktree
     scripts = {k: v for k, v in SCRIPTS.items() if not args.only or k in args.only}
     unknown = set(args.only or ()) - set(SCRIPTS)
     if unknown:
@@ -149,22 +153,24 @@ def main() -> int:
         best = measure(trees, scripts, args.repeat)
         print(f"after: {load()}")
         print(
-            f"best of {args.repeat}; --help: wall and CPU (user+sys) [s]; import: -X importtime [s]"
+            f"best of {args.repeat}; --help: wall and CPU (user+sys) [s]; imp: -X importtime"
+            " [s]; impcpu: the CPU of that interpreter (its start-up included) [s]"
         )
         head = f"{'script':<17}"
         for label in trees:
-            head += f"{label + ' wall':>11}{label + ' cpu':>10}{label + ' import':>12}"
+            head += f"{label + ' wall':>10}{label + ' cpu':>9}{label + ' imp':>9}"
+            head += f"{label + ' impcpu':>11}"
         if len(trees) == 2:
-            head += f"{'cpu x':>8}{'import x':>10}"
+            head += f"{'cpu x':>7}{'imp x':>7}{'impcpu x':>9}"
         print(head)
         for name in scripts:
             row = f"{name:<17}"
             for label in trees:
-                wall, cpu, imp = best[(name, label)]
-                row += f"{wall:>11.3f}{cpu:>10.3f}{imp:>12.3f}"
+                wall, cpu, imp, imp_cpu = best[(name, label)]
+                row += f"{wall:>10.3f}{cpu:>9.3f}{imp:>9.3f}{imp_cpu:>11.3f}"
             if len(trees) == 2:
                 b, n = best[(name, "base")], best[(name, "now")]
-                row += f"{b[1] / n[1]:>8.2f}{b[2] / n[2]:>10.2f}"
+                row += f"{b[1] / n[1]:>7.2f}{b[2] / n[2]:>7.2f}{b[3] / n[3]:>9.2f}"
             print(row)
     finally:
         if tmp is not None:
