@@ -12,8 +12,13 @@ average of the Welch spectrum.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+import hashlib
+import json
 import math
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -31,44 +36,103 @@ _MISSING = "the linear-noise approximation (mc_ros.core.population.noise) is not
 RESOLUTION = 0.5
 
 
-@functools.lru_cache(maxsize=128)
-def _cached(key: tuple) -> tuple[Any, str | None]:
-    try:
-        from mc_ros.core.population.noise import noise_analysis
-    except ImportError:
-        return None, _MISSING
-    p = Params.from_mapping(dict(key), ignore=())
-    try:
-        res = noise_analysis(p, resolution=RESOLUTION)
-    except Exception as exc:  # noqa: BLE001 - reported as the reason, never a traceback
-        return None, f"the linear-noise approximation failed here: {type(exc).__name__}: {exc}"
-    if not getattr(res, "valid", False):
-        return None, str(getattr(res, "reason", None) or "not valid at these parameters")
-    return res, None
-
-
-def noise_result(p: Params, duration_s: float) -> tuple[Any, str | None]:
-    """(the LNA's ``NoiseResult`` at ``p`` for a ``duration_s`` mean, or None; why not)."""
-    from mc_ros.offline.analysis.prediction import params_key
-
-    del duration_s  # the LNA is stationary: one result per parameter set
-    return _cached(params_key(p))
-
-
 #: frequencies [Hz] at which the LNA's spectrum is evaluated for the tests (each costs a
 #: sparse solve; the tests interpolate log S over log f between them)
 PSD_GRID_HZ = np.concatenate([[0.0], np.geomspace(0.005, 100.0, 40)])
 
 
-@functools.lru_cache(maxsize=128)
-def _psd_cached(key: tuple) -> dict[str, np.ndarray] | None:
-    res, _ = _cached(key)
-    if res is None:
-        return None
+@dataclass
+class _Stored:
+    """An LNA result read back from the disk cache: its read-outs (``ReadoutNoise``)."""
+
+    readouts: dict[str, Any]
+    valid: bool = True
+    reason: str | None = None
+
+
+def _disk_path(key: tuple) -> Path | None:
+    """The disk-cache file of a parameter set (keyed by the parameters, the resolution, the
+    frequency grid and the LNA's source), or None without the module."""
     try:
-        return {k: np.asarray(v, dtype=float) for k, v in res.psd(PSD_GRID_HZ).items()}
-    except Exception:  # noqa: BLE001 - the fluctuation tests are then skipped
+        from mc_ros.core.population import noise as module
+    except ImportError:
         return None
+    from mc_ros.offline.analysis.population import cache_dir
+
+    src = Path(module.__file__ or "")
+    stamp = src.stat().st_mtime_ns if src.is_file() else 0
+    digest = hashlib.sha1(
+        repr((key, RESOLUTION, PSD_GRID_HZ.tolist(), stamp)).encode()
+    ).hexdigest()[:20]
+    return cache_dir() / f"lna_{digest}.json"
+
+
+@functools.lru_cache(maxsize=128)
+def _cached(key: tuple) -> tuple[Any, str | None, dict[str, np.ndarray] | None]:
+    """(result, why not, its PSD on :data:`PSD_GRID_HZ`): in memory, on disk
+    (:func:`~mc_ros.offline.analysis.population.cache_dir`), else computed."""
+    try:
+        from mc_ros.core.population.noise import ReadoutNoise, noise_analysis
+    except ImportError:
+        return None, _MISSING, None
+    path = _disk_path(key)
+    try:
+        doc = json.loads(path.read_text()) if path is not None else None
+    except (OSError, ValueError):
+        doc = None
+    if isinstance(doc, dict):
+        try:
+            if doc.get("reason"):
+                return None, str(doc["reason"]), None
+            ro = {q: ReadoutNoise(**v) for q, v in doc["readouts"].items()}
+            stored = {q: np.asarray(v, dtype=float) for q, v in doc["psd"].items()}
+            return _Stored(ro), None, stored
+        except (KeyError, TypeError, ValueError):
+            pass  # an old or damaged entry: computed again
+    p = Params.from_mapping(dict(key), ignore=())
+    try:
+        res = noise_analysis(p, resolution=RESOLUTION)
+    except Exception as exc:  # noqa: BLE001 - reported as the reason, never a traceback
+        why = f"the linear-noise approximation failed here: {type(exc).__name__}: {exc}"
+        return None, why, None
+    if not getattr(res, "valid", False):
+        why = str(getattr(res, "reason", None) or "not valid at these parameters")
+        _store(path, {"reason": why})
+        return None, why, None
+    grid: dict[str, np.ndarray] | None
+    try:
+        grid = {k: np.asarray(v, dtype=float) for k, v in res.psd(PSD_GRID_HZ).items()}
+    except Exception:  # noqa: BLE001 - the spectrum tests are then skipped
+        grid = None
+    if grid is not None:
+        _store(
+            path,
+            {
+                "readouts": {q: dataclasses.asdict(r) for q, r in res.readouts.items()},
+                "psd": {q: v.tolist() for q, v in grid.items()},
+            },
+        )
+    return res, None, grid
+
+
+def _store(path: Path | None, doc: dict) -> None:
+    if path is None:
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(doc))
+    except (OSError, TypeError, ValueError):
+        pass  # no disk cache: kept in memory only
+
+
+def noise_result(p: Params, duration_s: float) -> tuple[Any, str | None]:
+    """(the LNA's result at ``p`` -- ``readouts`` of ``ReadoutNoise`` -- or None; why not).
+    The LNA is stationary: one result per parameter set, whatever ``duration_s``."""
+    from mc_ros.offline.analysis.prediction import params_key
+
+    del duration_s
+    res, why, _ = _cached(params_key(p))
+    return res, why
 
 
 def lna_psd(p: Params, duration_s: float, f_hz: np.ndarray, readout: str) -> np.ndarray | None:
@@ -77,15 +141,15 @@ def lna_psd(p: Params, duration_s: float, f_hz: np.ndarray, readout: str) -> np.
     from mc_ros.offline.analysis.prediction import params_key
 
     del duration_s  # stationary: the spectrum does not depend on it
-    grid = _psd_cached(params_key(p))
+    grid = _cached(params_key(p))[2]
     if grid is None or readout not in grid:
         return None
     S = np.maximum(grid[readout], 1e-300)
     f = np.asarray(f_hz, dtype=float)
     g = PSD_GRID_HZ
-    out = np.interp(np.log(np.maximum(f, g[1])), np.log(g[1:]), np.log(S[1:]))
-    out = np.exp(out)
-    out[f < g[1]] = S[0] + (S[1] - S[0]) * f[f < g[1]] / g[1]
+    out = np.exp(np.interp(np.log(np.maximum(f, g[1])), np.log(g[1:]), np.log(S[1:])))
+    low = f < g[1]
+    out[low] = S[0] + (S[1] - S[0]) * f[low] / g[1]
     return out
 
 
