@@ -431,7 +431,7 @@ def _false_disagreement(p: Params, sessions: int) -> None:
         )
     V = np.array(vals)
     rng = np.random.default_rng(1)
-    level = 1 - FALSE_DISAGREEMENT / V.shape[1]
+    level = 1 - FALSE_DISAGREEMENT / (V.shape[1] + 1)  # the quantities and the class
     for n in (4, 8, 16):
         bad, draws = 0, 2000
         for _ in range(draws):
