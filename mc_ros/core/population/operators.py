@@ -105,20 +105,34 @@ def scaled_clutch(n: int, grade: float, X: float, sign: int):
     return D1 / X, w1 * X
 
 
+def _unset() -> np.ndarray:
+    """An operator vector not built (yet): empty, so any use of it fails on its shape."""
+    return np.empty(0)
+
+
 @dataclass
 class Operators:
     p: Params
     gm: Grid
-    gc: Grid | None
+    gc: Grid | None  #: the clutch grid; None for k_off = 0 (see :attr:`clutch_grid`)
+    #: the motor operator without transport (binding, unbinding, block steps), scipy.sparse CSR
+    Rm: sp.csr_matrix
     Dm: dict = field(default_factory=dict)
     Dc: dict = field(default_factory=dict)
-    Rm: np.ndarray = None
-    kc: np.ndarray = None
-    ym: np.ndarray = None  #: int y rho dy = ym . m
-    xm: np.ndarray = None  #: int x q dx = xm . c
+    kc: np.ndarray = field(default_factory=_unset)  #: clutch unbinding rate per cell
+    ym: np.ndarray = field(default_factory=_unset)  #: int y rho dy = ym . m
+    xm: np.ndarray = field(default_factory=_unset)  #: int x q dx = xm . c
+
+    @property
+    def clutch_grid(self) -> Grid:
+        """The clutch grid; :class:`PopulationError` for k_off = 0, which has none (the
+        attached clutches are carried as their count and summed extension)."""
+        if self.gc is None:
+            raise PopulationError("k_off = 0: the clutches have no extension grid")
+        return self.gc
 
     def D(self, which, sign):
-        store, g = (self.Dm, self.gm) if which == "m" else (self.Dc, self.gc)
+        store, g = (self.Dm, self.gm) if which == "m" else (self.Dc, self.clutch_grid)
         if sign not in store:
             store[sign] = transport_matrix(g, sign)
         return store[sign]
@@ -137,10 +151,13 @@ def build_operators(p: Params, gm: Grid, gc: Grid | None, moments: bool = True) 
         ),
         shape=(n, n),
     )
-    ops = Operators(p, gm, gc, Rm=R, ym=moment_vector(gm) if moments else None)
+    ops = Operators(p, gm, gc, Rm=R)
+    if moments:
+        ops.ym = moment_vector(gm)
     if gc is not None:
         ops.kc = cell_average(lambda x: clutch_rate(p, x), gc.faces, [0.0])
-        ops.xm = moment_vector(gc) if moments else None
+        if moments:
+            ops.xm = moment_vector(gc)
     return ops
 
 

@@ -86,7 +86,7 @@ def motor_unit(ops: Operators, V: float):
 
 def clutch_unit(ops: Operators, V: float):
     A = V * ops.D("c", -1) - sp.diags(ops.kc)
-    return spsolve(A, -source_vector(ops.gc, V))
+    return spsolve(A, -source_vector(ops.clutch_grid, V))
 
 
 def spsolve(A, b):

@@ -56,7 +56,7 @@ class System:
     def initial_state(self, initial="free", perturb: float = 0.0) -> np.ndarray:
         """w0 for "free", "bound", "steady" (see :func:`integrate`) or a z / w vector."""
         p, ops = self.p, self.ops
-        gm, gc = ops.gm, ops.gc
+        gm = ops.gm
         nm = gm.n
         z0 = np.zeros(self.nz)
         if not isinstance(initial, str):
@@ -70,7 +70,8 @@ class System:
             if self.koff0:
                 z0[nm] = p.N_c
             else:
-                z0[nm + gc.src - (1 if gc.src > 0 else 0)] = p.N_c
+                src = ops.clutch_grid.src
+                z0[nm + src - (1 if src > 0 else 0)] = p.N_c
         elif initial == "steady":
             sss = steady_states(p, self.resolution)
             s = pick_stable([s for s in sss if stability(p, s)] or sss)
@@ -81,9 +82,12 @@ class System:
                 z0[nm] = p.N_c
                 z0[nm + 1] = (1 + perturb) * (-p.kappa_m * (ops.ym @ z0[:nm]) / p.kappa_c)
             elif "c" in st:  # the clutch profile stretched by 1 + perturb (more load)
-                z0[nm:] = remap_masses(st["ops"].gc.faces * (1 + perturb), st["c"], gc.faces)
+                z0[nm:] = remap_masses(
+                    st["ops"].clutch_grid.faces * (1 + perturb), st["c"], ops.clutch_grid.faces
+                )
             else:
-                z0[nm + gc.src - (1 if gc.src > 0 else 0)] = s.n_c
+                src = ops.clutch_grid.src
+                z0[nm + src - (1 if src > 0 else 0)] = s.n_c
         elif initial != "free":
             raise PopulationError(f"initial = {initial!r}: expected 'free', 'bound', 'steady'")
         return np.concatenate([z0, [self.V_of(z0)]])
@@ -181,7 +185,7 @@ def _rhs_factory(p: Params, ops: Operators, v_eps: float, eps_v: float):
     v is the filament velocity carried as a state variable: dv/dt = g . dz/dt + (g.z - v)/eps_v
     with g.z = (-kappa_m int y rho - kappa_c int x q)/Gamma, so v stays on the force balance
     (Gamma v = F) while the Jacobian stays sparse (one dense row and column)."""
-    gm, gc = ops.gm, ops.gc
+    gm = ops.gm
     nm = gm.n
     ym = ops.ym
     R = ops.Rm.tocsr()
@@ -193,6 +197,7 @@ def _rhs_factory(p: Params, ops: Operators, v_eps: float, eps_v: float):
     else:
         Dc = {s: ops.D("c", s) for s in (-1, 1)}
         kc = ops.kc
+        gc = ops.clutch_grid
         nz = nm + gc.n
         g = np.concatenate([-p.kappa_m * ym, -p.kappa_c * ops.xm]) / p.Gamma
         Kc = sp.diags(kc)
