@@ -24,12 +24,12 @@ from typing import Any
 import numpy as np
 
 from mc_ros.core.params import Params
+from mc_ros.offline.analysis.cache import cache_dir
 
 __all__ = ["predict_noise", "noise_result", "lna_psd", "variance_se", "band_dof", "READOUTS"]
 
 #: the read-outs the verdict compares (the LNA has also x_c, y, substrate_displacement)
 READOUTS = ("traction", "n_m", "n_c")
-_MISSING = "the linear-noise approximation (mc_ros.core.population.noise) is not installed"
 #: the population grid's resolution of the LNA here: a third of the cost of the default 1.0;
 #: at the node's default the std and the standard error of a 28 s mean of traction, n_m and
 #: n_c agree with resolution 1.0 to 4 digits
@@ -53,11 +53,7 @@ class _Stored:
 def _disk_path(key: tuple) -> Path | None:
     """The disk-cache file of a parameter set (keyed by the parameters, the resolution, the
     frequency grid and the LNA's source), or None without the module."""
-    try:
-        from mc_ros.core.population import noise as module
-    except ImportError:
-        return None
-    from mc_ros.offline.analysis.population import cache_dir
+    from mc_ros.core.population import noise as module
 
     src = Path(module.__file__ or "")
     stamp = src.stat().st_mtime_ns if src.is_file() else 0
@@ -70,11 +66,9 @@ def _disk_path(key: tuple) -> Path | None:
 @functools.lru_cache(maxsize=128)
 def _cached(key: tuple) -> tuple[Any, str | None, dict[str, np.ndarray] | None]:
     """(result, why not, its PSD on :data:`PSD_GRID_HZ`): in memory, on disk
-    (:func:`~mc_ros.offline.analysis.population.cache_dir`), else computed."""
-    try:
-        from mc_ros.core.population.noise import ReadoutNoise, noise_analysis
-    except ImportError:
-        return None, _MISSING, None
+    (:func:`~mc_ros.offline.analysis.cache.cache_dir`), else computed."""
+    from mc_ros.core.population.noise import ReadoutNoise, noise_analysis
+
     path = _disk_path(key)
     try:
         doc = json.loads(path.read_text()) if path is not None else None
@@ -95,8 +89,8 @@ def _cached(key: tuple) -> tuple[Any, str | None, dict[str, np.ndarray] | None]:
     except Exception as exc:  # noqa: BLE001 - reported as the reason, never a traceback
         why = f"the linear-noise approximation failed here: {type(exc).__name__}: {exc}"
         return None, why, None
-    if not getattr(res, "valid", False):
-        why = str(getattr(res, "reason", None) or "not valid at these parameters")
+    if not res.valid:
+        why = res.reason or "not valid at these parameters"
         _store(path, {"reason": why})
         return None, why, None
     grid: dict[str, np.ndarray] | None

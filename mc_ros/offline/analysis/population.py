@@ -20,7 +20,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import math
-import os
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +27,7 @@ import numpy as np
 from mc_ros.core.labels import ObservedClass, Phase
 from mc_ros.core.params import Params
 from mc_ros.core.theory import get_theory
+from mc_ros.offline.analysis.cache import cache_dir
 
 __all__ = [
     "MODULE",
@@ -380,15 +380,6 @@ def population_phase_grid(p: Params, N_c: np.ndarray, v_u: np.ndarray) -> np.nda
         p, {"N_c": np.asarray(N_c, float), "v_u": np.asarray(v_u, float)}, processes=2
     )
     return grid.codes().astype(float)
-
-
-def cache_dir() -> Path:
-    """Where the population phase grids are kept between runs: ``$MC_ROS_CACHE``, else
-    ``$XDG_CACHE_HOME/mc_ros`` (``~/.cache/mc_ros``)."""
-    root = os.environ.get("MC_ROS_CACHE")
-    if root:
-        return Path(root)
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "mc_ros"
 
 
 _GRIDS: dict[str, np.ndarray] = {}
