@@ -45,12 +45,14 @@ ROS_MSGS = (
 )
 ROS = ("rclpy", *ROS_MSGS)
 MCAP = ("mcap", "mcap_ros2", "rosbags")
+#: The Foxglove SDK (a WebSocket server): from the bag layer on (mc_ros.bag.foxglove).
+FOXGLOVE = ("foxglove",)
 
 #: layer -> third-party top-level packages it must not import (the layers below it inherit).
 FORBIDDEN_THIRD_PARTY: dict[str, tuple[str, ...]] = {
-    "util": (*ROS, "numba", *MCAP, "matplotlib"),
-    "core": (*ROS, "numba", *MCAP, "matplotlib"),
-    "sim": (*ROS, *MCAP, "matplotlib"),
+    "util": (*ROS, "numba", *MCAP, *FOXGLOVE, "matplotlib"),
+    "core": (*ROS, "numba", *MCAP, *FOXGLOVE, "matplotlib"),
+    "sim": (*ROS, *MCAP, *FOXGLOVE, "matplotlib"),
     "bag": (*ROS, "matplotlib"),
     "offline": ROS,
     "ros": (),
@@ -326,7 +328,8 @@ RUNTIME_EXTRA: dict[str, tuple[str, ...]] = {
     "mc_ros.offline.analysis": (),
     "mc_ros.offline.mc_analyze": (),
     "mc_ros.offline.session": (),
-    "mc_ros.ros.replay": ("rclpy",),
+    "mc_ros.ros.replay": ("rclpy", "foxglove"),
+    "mc_ros.bag.foxglove": (),
 }
 
 

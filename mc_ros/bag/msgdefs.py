@@ -30,6 +30,7 @@ import yaml
 __all__ = [
     "SEPARATOR",
     "message_definition",
+    "service_definitions",
     "type_description_hash",
     "qos_profile_dict",
     "qos_profiles_yaml",
@@ -135,6 +136,42 @@ def message_definition(msgtype: str) -> str:
         return result
 
     return text_of(msgtype, 50)
+
+
+@functools.cache
+def service_definitions(srvtype: str) -> tuple[str, str]:
+    """The ``ros2msg`` definitions of the request and the response of ``srvtype`` (e.g.
+    ``std_srvs/srv/SetBool``): each half of the ``.srv`` file, followed by the nested types as
+    :func:`message_definition` lays them out (how a Foxglove service schema carries them)."""
+    package, name = _split(srvtype)
+    path = None
+    for share in _share_dirs():
+        cand = share / package / "srv" / f"{name}.srv"
+        if cand.is_file():
+            path = cand
+            break
+    if path is None:
+        raise MessageDefinitionNotFound(
+            f"no {name}.srv for {srvtype} under {', '.join(str(d) for d in _share_dirs())}"
+        )
+    text = path.read_text()
+    request, _, response = _split_srv(text)
+
+    def with_nested(spec: str) -> str:
+        out = spec
+        for dep in _dependencies(spec, package):
+            out += "\n" + SEPARATOR + "MSG: " + dep + "\n" + message_definition(dep)
+        return out
+
+    return with_nested(request), with_nested(response)
+
+
+def _split_srv(text: str) -> tuple[str, str, str]:
+    """(request, "---", response) of a ``.srv`` text."""
+    parts = re.split(r"^---[ \t]*\n?", text, maxsplit=1, flags=re.M)
+    if len(parts) != 2:
+        raise MessageDefinitionNotFound("a .srv file without its '---' line")
+    return parts[0], "---", parts[1]
 
 
 @functools.cache

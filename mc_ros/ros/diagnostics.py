@@ -209,6 +209,7 @@ class DiagnosticsMixin:
             "duplicate_nodes": str(self._duplicates),
             "simulation_error": self._simulation_error,
             "output_capped": str(self._output.capped),
+            **(self._foxglove.diagnostics_values() if self._foxglove is not None else {}),
         }
 
     def _check_duplicates(self) -> None:

@@ -40,7 +40,7 @@ from mc_ros.bag import SessionRecorder, StreamEncoder, cdr
 from mc_ros.bag.streams import FLOAT64_TOPICS, NODE_NAME, TRACTION_TOPIC, stream_qos_depth
 from mc_ros.core.params import PARAM_SPECS, ParameterError, Params
 from mc_ros.core.population.background import BackgroundAnalysis
-from mc_ros.ros import diagnostics, parameters
+from mc_ros.ros import diagnostics, foxglove_bridge, parameters
 from mc_ros.ros.budget import PublishBudget
 from mc_ros.ros.diagnostics import DiagnosticsMixin
 from mc_ros.ros.lifecycle import RosInitError, ros_process
@@ -126,6 +126,11 @@ class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
         srv_qos = QoSProfile(depth=SERVICE_QUEUE_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
         self.create_service(Trigger, "~/reset", self._on_reset, qos_profile=srv_qos)
         self.create_service(SetBool, "~/pause", self._on_pause, qos_profile=srv_qos)
+
+        # ---- Foxglove (mc_ros.ros.foxglove_bridge; None unless -p foxglove:=true) -------------
+        self._foxglove = foxglove_bridge.start(
+            self, {**self._pubs, "/diagnostics": self._diag_pub}, self._rate
+        )
 
         # ---- state, timers -------------------------------------------------------------------
         self._recorder: SessionRecorder | None = None
@@ -295,6 +300,8 @@ class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
             publish = self._pubs[name].publish
             for data in datas:
                 publish(data)
+        if self._foxglove is not None:
+            self._foxglove.publish_batch(batch)
         if self._recorder is not None:
             self._recording(self._recorder.write_batch, batch)
         if self._clock_pub is not None:  # once the factor was != 1, stamps are simulated time
@@ -346,6 +353,8 @@ class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
     # =========================================================================================
     def shutdown(self) -> None:
         """Finish the recording and the population analysis thread (idempotent)."""
+        if self._foxglove is not None:
+            self._foxglove.close()
         self._stop_recording()
         self._population.close()
 
@@ -356,7 +365,8 @@ The mc_ros real-time simulation node. Topics (relative): n_m, n_c, x_c, y,
 substrate_displacement (std_msgs/Float64), traction (geometry_msgs/WrenchStamped),
 /diagnostics; services ~/reset (std_srvs/Trigger), ~/pause (std_srvs/SetBool).
 Parameters (SI units): model, seed, publish_rate, tick_rate, real_time_factor, frame_id,
-record, record_dir and the model parameters {names}. See docs/node.md.
+record, record_dir, foxglove, foxglove_port, foxglove_address and the model
+parameters {names}. See docs/node.md.
 """
 
 

@@ -80,6 +80,10 @@ _SETTINGS = (
     "frame_id",
     "record",
     "record_dir",
+    # -- Foxglove (mc_ros.ros.foxglove_bridge) --
+    "foxglove",
+    "foxglove_port",
+    "foxglove_address",
 )
 #: Node-level cap on N_m and N_c (the kernel's cost grows with them; beyond this a real-time
 #: node makes no sense).
@@ -144,6 +148,28 @@ def settings_spec() -> dict[str, dict[str, Any]]:
             default="",
             description="directory for new bags ('' = current directory); "
             "used when a recording starts",
+        ),
+        # -- Foxglove (mc_ros.ros.foxglove_bridge) --
+        "foxglove": dict(
+            type=ParameterType.PARAMETER_BOOL,
+            default=False,
+            description="serve the topics, parameters and services to the Foxglove app "
+            "(WebSocket, ws://foxglove_address:foxglove_port)",
+            read_only=True,
+        ),
+        "foxglove_port": dict(
+            type=ParameterType.PARAMETER_INTEGER,
+            default=8765,
+            description="TCP port of the Foxglove server (0: any free port)",
+            int_range=(0, 65535),
+            read_only=True,
+        ),
+        "foxglove_address": dict(
+            type=ParameterType.PARAMETER_STRING,
+            default="127.0.0.1",
+            description="address the Foxglove server binds (loopback by default; another "
+            "address lets other machines connect)",
+            read_only=True,
         ),
     }
 

@@ -29,6 +29,7 @@ import argparse
 import os
 import sys
 
+from mc_ros.ros.replay.controls import make_controls
 from mc_ros.ros.replay.plan import (
     CLOCK_TOPIC,
     ReplayError,
@@ -42,6 +43,8 @@ from mc_ros.util.cli_types import count, non_negative, positive
 __all__ = ["main", "make_parser", "DEFAULT_CLOCK_HZ"]
 
 DEFAULT_CLOCK_HZ = 40.0
+#: ``--foxglove`` without a port.
+DEFAULT_FOXGLOVE_PORT = 8765
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -127,6 +130,25 @@ def make_parser() -> argparse.ArgumentParser:
         "otherwise; 0: only the final line)",
     )
     ap.add_argument("-q", "--quiet", action="store_true", help="do not list the topics")
+    # -- playback controls (mc_ros.ros.replay.controls) --
+    ap.add_argument(
+        "--foxglove",
+        type=count(),
+        nargs="?",
+        const=DEFAULT_FOXGLOVE_PORT,
+        default=None,
+        metavar="PORT",
+        help="serve the bag to Foxglove on ws://127.0.0.1:PORT (default "
+        f"{DEFAULT_FOXGLOVE_PORT}) with playback control from its timeline; the player "
+        "then waits at the end until Ctrl-C",
+    )
+    ap.add_argument(
+        "--disable-keyboard-controls",
+        action="store_true",
+        help="no keyboard controls (on a terminal: space pause/resume, right arrow next "
+        "message while paused, up/down rate +/- 0.1)",
+    )
+    ap.add_argument("--start-paused", action="store_true", help="start paused")
     return ap
 
 
@@ -191,7 +213,7 @@ def main(args: list[str] | None = None) -> int:
             f"playing what could be recovered: {rec.messages} messages; "
             f"{rec.bytes_lost} bytes at the end of the file are lost"
         )
-    player = Player(plan, ns, ros_argv)
+    player = Player(plan, ns, ros_argv, controls=make_controls(ns))
     try:
         return player.run()
     except KeyboardInterrupt:

@@ -63,8 +63,12 @@ def _fmt_s(ns: float) -> str:
 class Player(FailedPublishes):
     """Publishes a :class:`Plan` on its schedule (see the module docstring)."""
 
-    def __init__(self, plan: Plan, args: argparse.Namespace, ros_argv: list[str]):
+    def __init__(
+        self, plan: Plan, args: argparse.Namespace, ros_argv: list[str], controls: Any = None
+    ):
         self.plan = plan
+        #: keyboard / Foxglove / --start-paused (mc_ros.ros.replay.controls.Controls) or None
+        self.controls = controls
         self.args = args
         self.ros_argv = ros_argv
         #: SIGINT/SIGTERM while playing; a second one gives up at once (a blocked publish)
@@ -225,6 +229,8 @@ class Player(FailedPublishes):
             f"  blocked {self.blocked_count}x {self.blocked_s:.2f} s" if self.blocked_count else ""
         )
         state = ("stopped" if self.stop.requested else "done") if final else "playing"
+        if self.controls is not None and not final:
+            state = self.controls.state()
         self.status.show(
             f"[{state}] {elapsed:8.3f} / {total:.3f} s ({pct:5.1f} %)  "
             f"{self.published} msgs  rate {self.rate:g}{loop}{blocked}",
@@ -318,6 +324,9 @@ class Player(FailedPublishes):
         with ros_process(self.ros_argv, self.stop) as proc:
             self._setup(proc)
             self._describe()
+            if self.controls is not None:
+                proc.finish = self.controls.close  # the terminal back, Foxglove stopped
+                self.controls.start(self)
             self._wait_for_subscribers(int(self.args.wait_for_subscribers or 0))
             self._delay()
             t_play, t_end = self._play()
@@ -365,7 +374,12 @@ class Player(FailedPublishes):
                 f"loop {self.loop_index + 1} start_ns={sys_start} "
                 f"(system time of recorded {self.plan.t_start_ns} ns)"
             )
-            done = self._play_once(start)
+            if self.controls is not None:
+                self.rate = self.controls.transport.rate
+                done = self.controls.play_once(self, start)
+                self.rate = self.controls.transport.rate
+            else:
+                done = self._play_once(start)
             if not done or not self.args.loop:
                 break
             self.loop_index += 1
