@@ -180,11 +180,14 @@ class Controls:
                 version = tr.version
                 new_paused, new_rate, steps, seek = tr.take()
                 pos = self._position(paused, rate, anchor_wall, anchor_rec, now)
+                if new_paused and not paused:  # paused at the last message published
+                    pos = int(self.position_ns)
                 if seek is not None:
                     pos = int(min(max(seek, p.t_start_ns), p.t_end_ns))
                     i = int(np.searchsorted(times, pos, side="left"))
                     self.ended = False
                 paused, rate = new_paused, new_rate
+                player.rate = rate
                 anchor_wall, anchor_rec = now, pos
                 self.position_ns = pos
                 for _ in range(steps):
