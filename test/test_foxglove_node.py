@@ -77,6 +77,7 @@ def overlap(a: list[bytes], b: list[bytes]) -> int:
     return best
 
 
+@pytest.mark.slow
 def test_streams_parameters_services_through_foxglove(ros_env, probe, tmp_path):
     node, port = start_node(ros_env, tmp_path)
     client = None
@@ -214,6 +215,7 @@ def _b64(data: bytes) -> str:
     return base64.b64encode(data).decode()
 
 
+@pytest.mark.slow
 def test_slow_vanished_and_many_clients_never_cost_a_sample(ros_env, probe, tmp_path):
     """200 Hz with Foxglove on: a real client subscribed to everything, 9 raw clients that keep
     up, one that stops reading, one that vanishes mid-stream, then 1000 connect-subscribe-vanish
@@ -269,10 +271,10 @@ def test_slow_vanished_and_many_clients_never_cost_a_sample(ros_env, probe, tmp_
             raw_subscribe_all(s, 7)
             s.close()
             probe.executor.spin_once(timeout_sec=0)
-        probe.spin_until(lambda: False or len(stamps) > 0, 1, "")
         t_end = time.monotonic() + 3
         probe.spin_until(lambda: time.monotonic() > t_end, 10, "settling")
         growth = rss_mb(node.proc.pid) - rss0
+        print(f"RSS {rss0:.1f} MB, growth over 1000 connect/vanish cycles {growth:+.1f} MB")
         assert growth < 25, f"RSS grew {growth:.1f} MB over 1000 connect/vanish cycles"
         n = len(stamps)
         probe.spin_until(lambda: len(stamps) >= n + 200, 30, "the stream after the cycles")

@@ -14,7 +14,7 @@
 //   {"op": "setParameters", "parameters": [{"name", "value", "type"?}], "id": "..."}
 //   {"op": "subscribeParameterUpdates", "names": [...]}
 //   {"op": "callService", "name": "...", "callId": N, "encoding": "cdr", "data": base64}
-//   {"op": "playbackControl", "command": "play" | "pause", "speed": S, "seekTime": ns | null,
+//   {"op": "playbackControl", "command": "play" | "pause", "speed": S, "seekTime": "ns" | null,
 //    "requestId": "..."}
 //   {"op": "close"}                             close the connection and exit
 // Playback control is not in ws-protocol 0.8.0's client: its binary messages (client opcode 3,
