@@ -18,11 +18,10 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import REPO_ROOT, stop_process
 from foxglove_harness import FoxgloveClient, data_of, listening_sockets
 from mcap.reader import make_reader
 from sim_node_harness import ChildProcess
-
-from conftest import REPO_ROOT, stop_process
 
 pytestmark = pytest.mark.ros
 
