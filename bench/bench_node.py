@@ -17,17 +17,27 @@ reports the highest factor it sustains (achieved >= 97 % of requested, no new ov
 The last line is the summary; the bar: at 1000 Hz with recording, real time held, no sample
 missing, CPU <= 1.3 x the bare publisher's.
 
-    python bench/bench_node.py [--window 10] [--rates 200 1000] [--no-sweep]
+With ``--foxglove`` a third process runs beside them: sim_node with ``-p foxglove:=true``
+(namespace /bench_fox, recording on) and one Foxglove client subscribed to every channel,
+reading everything (a minimal client of the protocol on a socket, in a thread of this
+process); the line then gives its CPU and the extra CPU over the plain sim_node.
+
+    python bench/bench_node.py [--window 10] [--rates 200 1000] [--no-sweep] [--foxglove]
 """
 
 from __future__ import annotations
 
 import argparse
+import base64
+import json
 import os
 import signal
+import socket
+import struct
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -204,6 +214,59 @@ class Monitor:
         self.rclpy.try_shutdown(context=self.ctx)
 
 
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class FoxgloveReader(threading.Thread):
+    """A Foxglove client subscribed to channels 1..n that reads (and discards) everything."""
+
+    def __init__(self, port: int, n_channels: int = 7, timeout: float = 60.0):
+        super().__init__(daemon=True)
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                self.sock = socket.create_connection(("127.0.0.1", port), timeout=5)
+                break
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.2)
+        key = base64.b64encode(os.urandom(16)).decode()
+        self.sock.sendall(
+            (
+                f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
+                f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n"
+                "Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n"
+            ).encode()
+        )
+        head = b""
+        while b"\r\n\r\n" not in head:
+            head += self.sock.recv(4096)
+        data = json.dumps(
+            {
+                "op": "subscribe",
+                "subscriptions": [{"id": i, "channelId": i} for i in range(1, n_channels + 1)],
+            }
+        ).encode()
+        mask = os.urandom(4)
+        frame = bytes([0x81, 0x80 | 126]) + struct.pack(">H", len(data)) + mask
+        self.sock.sendall(frame + bytes(b ^ mask[i % 4] for i, b in enumerate(data)))
+        self.bytes = 0
+
+    def run(self) -> None:
+        while True:
+            try:
+                chunk = self.sock.recv(1 << 16)
+            except OSError:
+                return
+            if not chunk:
+                return
+            self.bytes += len(chunk)
+
+
 def start(args: list[str], env: dict) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable] + args,
@@ -248,9 +311,22 @@ def check_recording(bag_dir: Path, rate: float) -> tuple[bool, str]:
 # ---------------------------------------------------------------------------------------------
 
 
-def run_pair(mon: Monitor, env: dict, rate: float, window: float, tmp: Path) -> dict:
+def run_pair(
+    mon: Monitor, env: dict, rate: float, window: float, tmp: Path, foxglove: bool = False
+) -> dict:
     rec_dir = tmp / f"rec_{int(rate)}"
     rec_dir.mkdir()
+    fox = reader = None
+    if foxglove:
+        port = free_port()
+        fox_dir = tmp / f"rec_fox_{int(rate)}"
+        fox_dir.mkdir()
+        fox = start(
+            ["-m", "mc_ros.ros.node", "--ros-args", "-r", "__ns:=/bench_fox"]
+            + ["-p", f"publish_rate:={rate}", "-p", "record:=true", "-p", f"record_dir:={fox_dir}"]
+            + ["-p", "foxglove:=true", "-p", f"foxglove_port:={port}"],
+            env,
+        )
     node = start(
         [
             "-m",
@@ -279,33 +355,46 @@ def run_pair(mon: Monitor, env: dict, rate: float, window: float, tmp: Path) -> 
         env,
     )
     try:
-        mon.subscribe_streams("/bench_node", rate)
-        mon.subscribe_streams("/bench_bare", rate)
+        names = ["bench_node", "bench_bare"] + (["bench_fox"] if fox is not None else [])
+        for ns in names:
+            mon.subscribe_streams(f"/{ns}", rate)
         mon.spin_until(
-            lambda: (
-                mon.count("/bench_node/traction") > rate
-                and mon.count("/bench_bare/traction") > rate
-            ),
-            60,
-            "both streams",
+            lambda: all(mon.count(f"/{ns}/traction") > rate for ns in names), 60, "the streams"
         )
+        if fox is not None:
+            reader = FoxgloveReader(port)
+            reader.start()
         mon.spin_for(2.0)  # settle (discovery bursts, first chunk)
-        c0 = {k: mon.count(f"/{k}/traction") for k in ("bench_node", "bench_bare")}
-        cpu0 = {"node": tree_cpu_s(node.pid), "bare": tree_cpu_s(bare.pid)}
+        procs = {"node": node, "bare": bare} | ({"fox": fox} if fox is not None else {})
+        c0 = {k: mon.count(f"/{k}/traction") for k in names}
+        cpu0 = {k: tree_cpu_s(p.pid) for k, p in procs.items()}
+        b0 = reader.bytes if reader is not None else 0
         t0 = time.monotonic()
         mon.spin_for(window)
         dt = time.monotonic() - t0
-        cpu = {
-            "node": (tree_cpu_s(node.pid) - cpu0["node"]) / dt,
-            "bare": (tree_cpu_s(bare.pid) - cpu0["bare"]) / dt,
-        }
+        cpu = {k: (tree_cpu_s(p.pid) - cpu0[k]) / dt for k, p in procs.items()}
         rates = {k: (mon.count(f"/{k}/traction") - c0[k]) / dt for k in c0}
         d = mon.next_diag("/bench_node/sim_node")
+        extra = {}
+        if fox is not None:
+            df = mon.next_diag("/bench_fox/sim_node")
+            extra = {
+                "cpu_fox": cpu["fox"],
+                "rate_fox": rates["bench_fox"],
+                "fox_kb_s": (reader.bytes - b0) / dt / 1e3,
+                "fox_jitter_p99": float(df["tick_jitter_p99_s"]),
+                "fox_overruns": int(df["overruns"]),
+                "fox_clients": df.get("foxglove_clients", "?"),
+            }
     finally:
         mon.unsubscribe_streams()
         rc_node, rc_bare = stop(node), stop(bare)
+        if fox is not None:
+            stop(fox)
     ok_rec, rec_text = check_recording(rec_dir, rate)
-    return {
+    if fox is not None:
+        extra["fox_recording_ok"], extra["fox_recording"] = check_recording(fox_dir, rate)
+    return extra | {
         "rate": rate,
         "cpu_node": cpu["node"],
         "cpu_bare": cpu["bare"],
@@ -376,6 +465,11 @@ def main(argv=None) -> int:
     ap.add_argument("--rates", type=float, nargs="+", default=[200.0, 1000.0])
     ap.add_argument("--no-sweep", action="store_true", help="skip the real_time_factor sweep")
     ap.add_argument(
+        "--foxglove",
+        action="store_true",
+        help="also run sim_node with Foxglove on and one client subscribed to everything",
+    )
+    ap.add_argument(
         "--factors", type=float, nargs="+", default=[1, 2, 5, 10, 20, 50, 100, 200, 500, 1000]
     )
     a = ap.parse_args(argv)
@@ -390,7 +484,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="mc_ros_bench_") as tmp:
         try:
             for rate in a.rates:
-                r = run_pair(mon, env, rate, a.window, Path(tmp))
+                r = run_pair(mon, env, rate, a.window, Path(tmp), foxglove=a.foxglove)
                 results.append(r)
                 print(
                     f"{rate:g} Hz, recording on: sim_node {100 * r['cpu_node']:.1f} % of a core, "
@@ -401,6 +495,18 @@ def main(argv=None) -> int:
                     f"real_time_factor {r['achieved']}; recording: {r['recording']}",
                     flush=True,
                 )
+                if "cpu_fox" in r:
+                    print(
+                        f"{rate:g} Hz, recording on, Foxglove on with one client subscribed to "
+                        f"everything ({r['fox_kb_s']:.0f} kB/s to it): sim_node "
+                        f"{100 * r['cpu_fox']:.1f} % of a core (extra "
+                        f"{100 * (r['cpu_fox'] - r['cpu_node']):+.1f} points, "
+                        f"x{r['cpu_fox'] / r['cpu_node']:.2f} of the plain node), "
+                        f"{r['rate_fox']:.1f} msg/s, tick jitter p99 "
+                        f"{1e3 * r['fox_jitter_p99']:.2f} ms, overruns {r['fox_overruns']}, "
+                        f"clients {r['fox_clients']}; recording: {r['fox_recording']}",
+                        flush=True,
+                    )
             if not a.no_sweep:
                 print("real_time_factor sweep (200 Hz, recording on, no subscriber):", flush=True)
                 best = sweep(mon, env, Path(tmp), a.factors)

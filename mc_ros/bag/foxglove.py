@@ -39,6 +39,7 @@ from foxglove.websocket import (
     PlaybackControlRequest,
     PlaybackState,
     PlaybackStatus,
+    ServerListener,
     StatusLevel,
 )
 
@@ -182,7 +183,7 @@ def _install_log_handler() -> _SdkLogHandler:
         return _log_handler
 
 
-class _Listener:
+class _Listener(ServerListener):
     """The SDK's server listener: parameters and playback go to the sources."""
 
     def __init__(self, server: FoxgloveServer):
@@ -204,7 +205,11 @@ class _Listener:
         source = self.server.parameters
         if source is None:
             return []
-        values = source.get_parameters(list(param_names))
+        try:
+            values = source.get_parameters(list(param_names))
+        except Exception as exc:  # noqa: BLE001 - the client is told, the server goes on
+            self.server.status(f"parameters not read: {exc}", "error")
+            return []
         return [to_foxglove_parameter(n, v) for n, v in values.items()]
 
     def on_set_parameters(
@@ -214,11 +219,16 @@ class _Listener:
         if source is None:
             return []
         requested = [(p.name, from_foxglove_value(p)) for p in parameters]
-        reasons = source.set_parameters(requested)
-        for (name, _), reason in zip(requested, reasons):
-            if reason:  # the reason as the source gives it (it names the parameter)
-                self.server.status(reason if name in reason else f"{name}: {reason}", "warning")
-        values = source.get_parameters([n for n, _ in requested])
+        try:
+            reasons = source.set_parameters(requested)
+            for (name, _), reason in zip(requested, reasons):
+                if reason:  # the reason as the source gives it (it names the parameter)
+                    text = reason if name in reason else f"{name}: {reason}"
+                    self.server.status(text, "warning")
+            values = source.get_parameters([n for n, _ in requested])
+        except Exception as exc:  # noqa: BLE001 - the client is told, the server goes on
+            self.server.status(f"parameters not set: {exc}", "error")
+            return []
         return [to_foxglove_parameter(n, v) for n, v in values.items()]
 
     def on_parameters_subscribe(self, param_names: list[str]) -> None:
@@ -234,7 +244,7 @@ class _Listener:
         source = self.server.playback
         if source is None:
             return None
-        reply = source.playback_request(
+        reply = source.playback_request(  # (the player's state; it never raises)
             request.playback_command == PlaybackCommand.Play,
             float(request.playback_speed),
             None if request.seek_time is None else int(request.seek_time),

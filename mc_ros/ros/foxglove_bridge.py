@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import queue
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import Future
+from concurrent.futures import CancelledError, Future
 from concurrent.futures import TimeoutError as FutureTimeout
 from typing import Any
 
@@ -99,6 +99,8 @@ class _Executor:
             raise RuntimeError(
                 f"{what}: the node did not take the request within {REQUEST_TIMEOUT_S:g} s"
             ) from None
+        except CancelledError:
+            raise RuntimeError(f"{what}: the node is shutting down") from None
 
     def close(self) -> None:
         self._closed = True
