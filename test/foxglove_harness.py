@@ -145,8 +145,8 @@ def raw_connect(port: int, host: str = "127.0.0.1", timeout: float = 10.0) -> so
         ).encode()
     )
     head = b""
-    while b"\r\n\r\n" not in head:
-        chunk = s.recv(4096)
+    while not head.endswith(b"\r\n\r\n"):  # byte by byte: the frames after it stay unread
+        chunk = s.recv(1)
         if not chunk:
             raise ConnectionError("closed during the WebSocket handshake")
         head += chunk
@@ -170,10 +170,39 @@ def raw_send_json(s: socket.socket, obj: Any) -> None:
     s.sendall(head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(data)))
 
 
-def raw_subscribe_all(s: socket.socket, n_channels: int) -> None:
-    """Subscribe to channel ids 1..n (the SDK numbers channels from 1 in creation order)."""
-    subs = [{"id": i, "channelId": i} for i in range(1, n_channels + 1)]
+def _recv_exact(s: socket.socket, n: int) -> bytes:
+    buf = b""
+    while len(buf) < n:
+        chunk = s.recv(n - len(buf))
+        if not chunk:
+            raise ConnectionError("closed")
+        buf += chunk
+    return buf
+
+
+def raw_read_frame(s: socket.socket) -> tuple[int, bytes]:
+    """(opcode, payload) of the next frame from the server (unmasked, RFC 6455 5.2)."""
+    b0, b1 = _recv_exact(s, 2)
+    n = b1 & 0x7F
+    if n == 126:
+        n = struct.unpack(">H", _recv_exact(s, 2))[0]
+    elif n == 127:
+        n = struct.unpack(">Q", _recv_exact(s, 8))[0]
+    return b0 & 0x0F, _recv_exact(s, n)
+
+
+def raw_subscribe_all(s: socket.socket, n_channels: int) -> list[int]:
+    """Wait for ``n_channels`` advertised channels, subscribe to them all; their ids."""
+    ids: list[int] = []
+    while len(ids) < n_channels:
+        opcode, payload = raw_read_frame(s)
+        if opcode == 1:
+            msg = json.loads(payload)
+            if msg.get("op") == "advertise":
+                ids += [ch["id"] for ch in msg["channels"]]
+    subs = [{"id": k, "channelId": cid} for k, cid in enumerate(ids, 1)]
     raw_send_json(s, {"op": "subscribe", "subscriptions": subs})
+    return ids
 
 
 class Drain(threading.Thread):

@@ -8,6 +8,7 @@ decoder) and compared with what a DDS subscriber of the same node receives, byte
 from __future__ import annotations
 
 import base64
+import threading
 import time
 
 import numpy as np
@@ -266,11 +267,22 @@ def test_slow_vanished_and_many_clients_never_cost_a_sample(ros_env, probe, tmp_
             "the slow client's backlog overflowing",
         )
         rss0 = rss_mb(node.proc.pid)
-        for _ in range(1000):
-            s = raw_connect(port)
-            raw_subscribe_all(s, 7)
-            s.close()
-            probe.executor.spin_once(timeout_sec=0)
+        cycles = {"done": 0, "error": None}
+
+        def connect_and_vanish():  # in a thread: this process's DDS subscriber keeps spinning
+            try:
+                for _ in range(1000):
+                    s = raw_connect(port)
+                    raw_subscribe_all(s, 7)
+                    s.close()
+                    cycles["done"] += 1
+            except Exception as exc:  # noqa: BLE001 - reported below
+                cycles["error"] = exc
+
+        worker = threading.Thread(target=connect_and_vanish, daemon=True)
+        worker.start()
+        probe.spin_until(lambda: not worker.is_alive(), 300, "1000 connect/vanish cycles")
+        assert cycles["error"] is None and cycles["done"] == 1000, cycles
         t_end = time.monotonic() + 3
         probe.spin_until(lambda: time.monotonic() > t_end, 10, "settling")
         growth = rss_mb(node.proc.pid) - rss0

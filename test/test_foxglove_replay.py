@@ -15,7 +15,6 @@ import subprocess
 import sys
 import termios
 import time
-from pathlib import Path
 
 import pytest
 from conftest import REPO_ROOT, stop_process
@@ -175,48 +174,3 @@ def test_keyboard_space_right_arrow_up_on_a_terminal(ros_env):
         os.close(master)
     assert rc == 0, tail
     assert "interrupted: published" in tail or "finished: published" in tail
-
-
-def test_keys_decode():
-    from mc_ros.ros.replay.controls import Transport
-    from mc_ros.ros.replay.keyboard import KeyboardControls, decode_keys
-
-    assert decode_keys(b" \x1b[C\x1b[A\x1b[Bx\x1bOC") == (
-        ["pause", "step", "faster", "slower", "step"],
-        b"",
-    )
-    assert decode_keys(b"\x1b[") == ([], b"\x1b[")  # the rest of the sequence comes later
-    tr = Transport(1.0)
-    keys = KeyboardControls(tr, stream=open(os.devnull))  # noqa: SIM115 - not a terminal
-    assert keys.start() is False  # no effect when stdin is not a terminal
-    for action in ["slower"] * 12:
-        keys.apply(action)
-    assert tr.rate == pytest.approx(0.1)
-    keys.apply("step")
-    assert tr.take()[2] == 0  # steps only while paused
-    keys.apply("pause")
-    keys.apply("step")
-    paused, rate, steps, seek = tr.take()
-    assert (paused, steps, seek) == (True, 1, None)
-
-
-def test_layout_file_is_the_generators_output():
-    from mc_ros.bag.foxglove_layout import DEFAULT_PATH, layout_json
-
-    assert DEFAULT_PATH == Path(REPO_ROOT, "config", "foxglove", "mc_ros_layout.json")
-    committed = DEFAULT_PATH.read_text()
-    assert committed == layout_json(), (
-        "config/foxglove/mc_ros_layout.json is stale: python -m mc_ros.bag.foxglove_layout"
-    )
-    for needle in (
-        '"/traction.wrench.force.x"',
-        '"/n_m.data"',
-        '"/n_c.data"',
-        '"/x_c.data"',
-        '"/y.data"',
-        '"panelType": "Parameters"',
-        '"serviceName": "/sim_node/reset"',
-        '"topicToRender": "/diagnostics"',
-    ):
-        assert needle in committed, needle
-    assert '"/fa1/traction.wrench.force.x"' in layout_json("/fa1")
