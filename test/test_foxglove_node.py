@@ -304,3 +304,19 @@ def test_slow_vanished_and_many_clients_never_cost_a_sample(ros_env, probe, tmp_
         bag_stamps = [t for _, t, _ in reader.messages(conns)]
     dt = np.diff(np.array(bag_stamps, dtype=np.int64))
     assert dt.min() == dt.max() == 5_000_000, "samples missing in the recording"
+
+
+@pytest.mark.slow
+def test_a_taken_port_ends_the_node_at_start_with_one_line(ros_env):
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        node = NodeProcess(ros_env, ["-p", "foxglove:=true", "-p", f"foxglove_port:={port}"])
+        assert node.wait(timeout=120) == 2
+    assert (
+        f"sim_node: foxglove_address/foxglove_port: cannot serve Foxglove on 127.0.0.1:{port}: "
+        "Failed to bind port: Address already in use" in node.output()
+    )
