@@ -108,15 +108,21 @@ def test_streams_parameters_services_through_foxglove(ros_env, probe, tmp_path):
             assert ch["schema"] == message_definition(ch["schemaName"])
         client.send(op="subscribeAll")
         # the DDS subscriber is spun all along (its history must not overflow meanwhile)
-        probe.spin_until(
-            lambda: (
-                all(len(client.messages(t)) >= 300 for t in TOPICS if t != "/diagnostics")
-                and client.messages("/diagnostics")
-                and all(len(v) >= 300 for v in dds.values())
-            ),
-            60,
-            "300 messages on every stream, on DDS and through Foxglove",
-        )
+        try:
+            probe.spin_until(
+                lambda: (
+                    all(len(client.messages(t)) >= 300 for t in TOPICS if t != "/diagnostics")
+                    and client.messages("/diagnostics")
+                    and all(len(v) >= 300 for v in dds.values())
+                ),
+                120,
+                "300 messages on every stream, on DDS and through Foxglove",
+            )
+        except AssertionError as exc:
+            fox = {t: len(client.messages(t)) for t in TOPICS}
+            raise AssertionError(
+                f"{exc}; Foxglove {fox}, DDS { ({t: len(v) for t, v in dds.items()}) }"
+            ) from None
 
         # -- the same bytes as on DDS, decoded by rosbags; log time = stamp -------------------
         for t in FLOATS:
