@@ -26,7 +26,7 @@
   <exec_depend>mcap-ros2-support</exec_depend>  <!-- pip; brings mcap, lz4, zstandard -->
   <exec_depend>python3-bokeh-pip</exec_depend>  <!-- mc_sweep's Dask dashboard -->
   <!-- No rosdep key: llvmlite (comes with numba), mcap, lz4, zstandard; dask, distributed,
-       xarray, zarr (mc_sweep). These, and the exact versions of everything above, come from
+       xarray, zarr (mc_sweep); foxglove-sdk (sim_node / mc_replay with Foxglove). These, and the exact versions of everything above, come from
        requirements.txt (pip). -->
 
   <test_depend>python3-pytest</test_depend>

@@ -34,6 +34,8 @@ setup(
         "distributed",
         "xarray",
         "zarr",
+        # sim_node / mc_replay --foxglove (mc_ros.bag.foxglove)
+        "foxglove-sdk",
     ],
     python_requires=">=3.11",
     zip_safe=True,
