@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>mc_ros</name>
-  <version>0.2.0</version>
+  <version>0.3.0</version>
   <description>Monte Carlo simulation and stability analysis of a stochastic model, with a thin ROS 2 node, MCAP recording and offline analysis tools.</description>
   <maintainer email="mc_ros@example.com">mc_ros maintainers</maintainer>
   <license>Apache-2.0</license>
@@ -26,8 +26,8 @@
   <exec_depend>mcap-ros2-support</exec_depend>  <!-- pip; brings mcap, lz4, zstandard -->
   <exec_depend>python3-bokeh-pip</exec_depend>  <!-- mc_sweep's Dask dashboard -->
   <!-- No rosdep key: llvmlite (comes with numba), mcap, lz4, zstandard; dask, distributed,
-       xarray, zarr (mc_sweep); foxglove-sdk (sim_node / mc_replay with Foxglove). These, and the exact versions of everything above, come from
-       requirements.txt (pip). -->
+       xarray, zarr (mc_sweep); foxglove-sdk (sim_node / mc_replay with Foxglove). These, and
+       the exact versions of everything above, come from requirements.txt (pip). -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

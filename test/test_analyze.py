@@ -1,4 +1,4 @@
-"""mc_analyze on real recordings: synthetic sessions (mc_ros.session, the writer mc_simulate
+"""mc_analyze on real recordings: synthetic sessions (offline/session.py, the writer mc_simulate
 uses), an independent writer (rosbags), stochastic recordings, bad input, report.
 
 Paper points: an S point is steady; N_c = 4, v_u = 2 v0 = 1.23475 um/s is a sustained
@@ -236,6 +236,7 @@ def test_limit_cycle_in_stochastic_noise(bags):
     assert seg.stats["x_c"].amplitude == pytest.approx(lc["amplitude_x_c"], rel=0.25)
 
 
+@pytest.mark.slow
 def test_report_stochastic_beside_mean_field(tmp_path):
     bag = record_session(
         tmp_path / "st",
@@ -272,6 +273,7 @@ def test_report_stochastic_beside_mean_field(tmp_path):
     assert "report:" in out and "stochastic" in out
 
 
+@pytest.mark.slow
 def test_sim_node_recording_table_and_report(tmp_path, capsys):
     """The committed sim_node recording (test/data/sim_node_session, one v_u change): two
     segments cut at the recorded event, the table and the report."""
@@ -445,7 +447,7 @@ def test_no_rclpy_in_offline_modules():
     code = (
         "import sys; import mc_ros.offline.mc_analyze, mc_ros.offline.analysis.report; "
         "import mc_ros.offline.session; "
-        "from mc_ros.analysis import analyze, recording_from_arrays; import numpy as np; "
+        "from mc_ros import analyze, recording_from_arrays; import numpy as np; "
         "t = np.arange(1, 401) * 0.005; "
         "analyze(recording_from_arrays(t, {'x_c': np.sin(t)}), predict_=False); "
         "assert 'rclpy' not in sys.modules, 'rclpy imported'"

@@ -322,7 +322,9 @@ def test_a_taken_port_ends_the_node_at_start_with_one_line(ros_env):
         port = taken.getsockname()[1]
         node = NodeProcess(ros_env, ["-p", "foxglove:=true", "-p", f"foxglove_port:={port}"])
         assert node.wait(timeout=120) == 2
+    out = node.output()
+    assert "Traceback" not in out, out
     assert (
-        f"sim_node: foxglove_address/foxglove_port: cannot serve Foxglove on 127.0.0.1:{port}: "
-        "Failed to bind port: Address already in use" in node.output()
-    )
+        f"sim_node: error: foxglove_address/foxglove_port: cannot serve Foxglove on "
+        f"127.0.0.1:{port}: Failed to bind port: Address already in use" in out
+    ), out

@@ -174,3 +174,48 @@ def test_keyboard_space_right_arrow_up_on_a_terminal(ros_env):
         os.close(master)
     assert rc == 0, tail
     assert "interrupted: published" in tail or "finished: published" in tail
+
+
+def test_a_taken_foxglove_port_is_one_line_and_exit_2(capsys):
+    """Before ROS starts: one line ``mc_replay: error: ...``, status 2, nothing played."""
+    import socket
+
+    from mc_ros.ros.replay import main
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        rc = main([str(BAG), "--foxglove", str(port), "-q"])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert len(err.splitlines()) == 1 and err.startswith(
+        f"mc_replay: error: cannot serve Foxglove on 127.0.0.1:{port}: "
+        "Failed to bind port: Address already in use"
+    ), err
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--foxglove", str(BAG), "--topics", "/nothing_like_it"],
+        [str(BAG), "--foxglove", "--topics", "/nothing_like_it"],
+        ["--foxglove", "--topics", "/nothing_like_it", str(BAG)],
+    ],
+    ids=["option-then-path", "path-then-option", "path-last"],
+)
+def test_the_bag_path_before_or_after_foxglove(args, capsys):
+    """``--foxglove`` without a port takes the default, wherever PATH stands; the bag is read
+    (here refused for its --topics, before any server or ROS starts)."""
+    from mc_ros.ros.replay import main
+
+    rc = main(args)
+    err = capsys.readouterr().err
+    assert rc == 2 and "none of the --topics" in err, err
+
+
+def test_foxglove_port_out_of_range_is_a_usage_error(capsys):
+    from mc_ros.ros.replay import main
+
+    assert main([str(BAG), "--foxglove", "65536"]) == 2
+    assert "PORT must be <= 65535, got 65536" in capsys.readouterr().err

@@ -5,9 +5,10 @@ Two checks:
 * **static**: every ``import`` / ``from ... import`` statement of every module under mc_ros/
   (an ``ast`` walk, so imports inside functions and relative imports count too, and so do
   ``importlib.import_module("...")`` calls with a literal name), resolved to a full module
-  name (a 0.1 alias such as ``mc_ros.node`` to its new home) and judged by package prefix;
+  name and judged by package prefix; imports under ``if TYPE_CHECKING:`` are marked as such;
 * **runtime**: the main modules, each imported in a fresh interpreter, do not load the
-  packages their layer must not use (what a user pays at start-up).
+  packages their layer must not use (what a user pays at start-up); ``import mc_ros`` (the
+  front door, lazy) loads no layer at all.
 
 Each failure lists every violation as ``file:line: importer imports target``.
 """
@@ -24,15 +25,13 @@ from pathlib import Path
 
 import pytest
 
-from mc_ros._compat import new_name
-
 REPO = Path(__file__).resolve().parent.parent
 PKG = REPO / "mc_ros"
 
 #: The layer packages, bottom first: a module may import its own layer and those before it.
 LAYERS = ("util", "core", "sim", "bag", "offline", "ros")
-#: Outside the layer order, but they must not import mc_ros.ros (the alias table holds strings).
-EXEMPT = ("mc_ros", "mc_ros._compat")
+#: Outside the layer order: the front door, which imports its names lazily (on first use).
+EXEMPT = ("mc_ros",)
 
 ROS_MSGS = (
     "std_msgs",
@@ -66,8 +65,9 @@ class Import:
     path: Path
     line: int
     importer: str  # module name of the file
-    target: str  # full module name imported (an mc_ros alias resolved to its new name)
+    target: str  # full module name imported
     names: tuple[str, ...] = ()  # for ``from target import names``
+    type_only: bool = False  # under ``if TYPE_CHECKING:`` (never executed)
 
     def __str__(self) -> str:
         what = f"{self.target} ({', '.join(self.names)})" if self.names else self.target
@@ -86,11 +86,6 @@ def package_modules() -> frozenset[str]:
     return frozenset(module_name(p) for p in PKG.rglob("*.py"))
 
 
-def _resolve(name: str) -> str:
-    """An mc_ros 0.1 path to its 0.2 home; anything else unchanged."""
-    return (new_name(name) or name) if name.startswith("mc_ros.") else name
-
-
 def _from_base(importer: str, path: Path, node: ast.ImportFrom) -> str:
     """The absolute module of ``from [.]*module import ...``."""
     if not node.level:
@@ -100,22 +95,37 @@ def _from_base(importer: str, path: Path, node: ast.ImportFrom) -> str:
     return ".".join(base + ([node.module] if node.module else []))
 
 
+def _type_checking_nodes(tree: ast.AST) -> set[int]:
+    """ids of the nodes in the bodies of ``if TYPE_CHECKING:`` / ``if typing.TYPE_CHECKING:``."""
+    inside: set[int] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and (
+            (isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING")
+            or (isinstance(node.test, ast.Attribute) and node.test.attr == "TYPE_CHECKING")
+        ):
+            inside |= {id(n) for stmt in node.body for n in ast.walk(stmt)}
+    return inside
+
+
 def _imports_of(path: Path, source: str | None = None) -> list[Import]:
     """Every import in the module at ``path`` (or in ``source``, as if it were that file)."""
     importer = module_name(path)
     found = []
     text = path.read_text() if source is None else source
-    for node in ast.walk(ast.parse(text, str(path))):
+    tree = ast.parse(text, str(path))
+    typing_only = _type_checking_nodes(tree)
+    for node in ast.walk(tree):
+        t = id(node) in typing_only
         if isinstance(node, ast.Import):
-            found += [Import(path, node.lineno, importer, _resolve(a.name)) for a in node.names]
+            found += [Import(path, node.lineno, importer, a.name, (), t) for a in node.names]
         elif isinstance(node, ast.ImportFrom):
-            base = _resolve(_from_base(importer, path, node))
+            base = _from_base(importer, path, node)
             for alias in node.names:
-                sub = _resolve(f"{base}.{alias.name}")
+                sub = f"{base}.{alias.name}"
                 if sub in package_modules():  # ``from mc_ros.bag import reader``: a module
-                    found.append(Import(path, node.lineno, importer, sub))
+                    found.append(Import(path, node.lineno, importer, sub, (), t))
                 else:
-                    found.append(Import(path, node.lineno, importer, base, (alias.name,)))
+                    found.append(Import(path, node.lineno, importer, base, (alias.name,), t))
         elif (
             isinstance(node, ast.Call)
             and node.args
@@ -129,7 +139,7 @@ def _imports_of(path: Path, source: str | None = None) -> list[Import]:
                 )
             )
         ):
-            found.append(Import(path, node.lineno, importer, _resolve(node.args[0].value)))
+            found.append(Import(path, node.lineno, importer, node.args[0].value))
     return found
 
 
@@ -186,11 +196,15 @@ def ros_imports_offline(imports: Iterable[Import]) -> list[Import]:
 
 
 def exempt_imports_layer(imports: Iterable[Import]) -> list[Import]:
-    """mc_ros/__init__.py and _compat.py are imported by every module: they import no layer."""
+    """mc_ros/__init__.py is imported by every module: it imports no layer, except for type
+    checkers (``if TYPE_CHECKING:``); its names are imported on first use (``__getattr__``)."""
     return [
         imp
         for imp in imports
-        if imp.importer in EXEMPT and imp.target.startswith("mc_ros.") and imp.target not in EXEMPT
+        if imp.importer in EXEMPT
+        and imp.target.startswith("mc_ros.")
+        and imp.target not in EXEMPT
+        and not imp.type_only
     ]
 
 
@@ -227,6 +241,97 @@ def private_imports(imports: Iterable[Import]) -> list[Import]:
     ]
 
 
+def import_cycles(
+    imports: Iterable[Import], modules: frozenset[str] | None = None
+) -> list[list[Import]]:
+    """Cycles of imports between mc_ros modules (module-level and function-level imports alike;
+    ``if TYPE_CHECKING:`` ones never run, and the front door imports its names on first use,
+    so neither counts): one shortest cycle, as its imports in order, for each set of modules
+    that reach each other (a strongly connected component of the import graph). ``modules``:
+    the mc_ros modules (default: the package's)."""
+    modules = package_modules() if modules is None else modules
+    edges: dict[str, dict[str, Import]] = {}
+    for imp in imports:
+        a, b = imp.importer, imp.target
+        if imp.type_only or a == b or a in EXEMPT or b in EXEMPT or b not in modules:
+            continue
+        edges.setdefault(a, {}).setdefault(b, imp)
+    # Tarjan's strongly connected components, iteratively
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    components: list[list[str]] = []
+    for root in sorted(edges):
+        if root in index:
+            continue
+        work = [(root, iter(sorted(edges.get(root, {}))))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            node, children = work[-1]
+            child = next(children, None)
+            if child is not None:
+                if child not in index:
+                    index[child] = low[child] = len(index)
+                    stack.append(child)
+                    on_stack.add(child)
+                    work.append((child, iter(sorted(edges.get(child, {})))))
+                elif child in on_stack:
+                    low[node] = min(low[node], index[child])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[node])
+            if low[node] == index[node]:
+                component = []
+                while True:
+                    m = stack.pop()
+                    on_stack.discard(m)
+                    component.append(m)
+                    if m == node:
+                        break
+                if len(component) > 1:
+                    components.append(sorted(component))
+    cycles = []
+    for component in sorted(components):
+        inside = set(component)
+        start = component[0]
+        # breadth first from start back to start, inside the component
+        previous: dict[str, str] = {}
+        frontier = [start]
+        found = None
+        while frontier and found is None:
+            nxt = []
+            for m in frontier:
+                for t in sorted(edges.get(m, {})):
+                    if t not in inside:
+                        continue
+                    if t == start:
+                        found = m
+                        break
+                    if t not in previous:
+                        previous[t] = m
+                        nxt.append(t)
+                if found is not None:
+                    break
+            frontier = nxt
+        assert found is not None
+        path = [found]
+        while path[-1] != start:
+            path.append(previous[path[-1]])
+        path.reverse()
+        cycles.append([edges[a][b] for a, b in zip(path, path[1:] + [start])])
+    return cycles
+
+
+def _cycle_text(cycle: list[Import]) -> str:
+    """``a -> b -> a`` and, below, where each of those imports is written."""
+    chain = " -> ".join([imp.importer for imp in cycle] + [cycle[0].importer])
+    return chain + "".join(f"\n      {imp}" for imp in cycle)
+
+
 def test_the_walk_sees_the_package():
     """Guard against a walk that finds nothing (and so passes every rule)."""
     assert {"mc_ros.core.params", "mc_ros.ros.node", "mc_ros.bag.reader"} <= package_modules()
@@ -234,13 +339,11 @@ def test_the_walk_sees_the_package():
     assert {"numpy", "rclpy", "mc_ros.core.params"} <= targets
 
 
-def test_resolution_of_relative_and_alias_imports():
+def test_resolution_of_relative_imports():
     here = PKG / "offline" / "analysis" / "x.py"
     tree = ast.parse("from ..session import a\nfrom . import core\nfrom ... import ros\n")
     bases = [_from_base("mc_ros.offline.analysis.x", here, n) for n in tree.body]
     assert bases == ["mc_ros.offline.session", "mc_ros.offline.analysis", "mc_ros"]
-    assert _resolve("mc_ros.node") == "mc_ros.ros.node"
-    assert _resolve("mc_ros.recording.reader") == "mc_ros.bag.reader"
 
 
 def test_the_rules_catch_a_bad_module():
@@ -250,7 +353,7 @@ def test_the_rules_catch_a_bad_module():
         "def f():\n"
         "    import rclpy.serialization\n"  # 3: ROS in core, inside a function
         "    from ..bag import reader\n"  # 4: a later layer, relative
-        "    from mc_ros.node import main\n"  # 5: mc_ros.ros through its 0.1 alias
+        "    from mc_ros.ros.node import main\n"  # 5: mc_ros.ros
         "    from mc_ros.core.params import _private\n"  # 6: private, another module
         "    importlib.import_module('matplotlib.pyplot')\n"  # 7: literal dynamic import
     )
@@ -263,6 +366,40 @@ def test_the_rules_catch_a_bad_module():
     ros = _imports_of(PKG / "ros" / "x.py", "from mc_ros.offline import session\n")
     assert lines(ros_imports_offline(ros)) == [1] and not layer_order(ros)
     assert str(imports[1]) == "mc_ros/core/x.py:3: mc_ros.core.x imports rclpy.serialization"
+    door = "if TYPE_CHECKING:\n    from mc_ros.sim import make_simulator\nimport mc_ros.bag\n"
+    front = _imports_of(PKG / "__init__.py", door)
+    assert sorted((imp.line, imp.type_only) for imp in front) == [(2, True), (3, False)]
+    assert lines(exempt_imports_layer(front)) == [3]
+
+
+def test_the_cycle_rule_catches_a_cycle():
+    """A made-up cycle through a function-level import is found and reported as a path; an
+    ``if TYPE_CHECKING:`` import closes none."""
+    a = _imports_of(PKG / "bag" / "x.py", "from mc_ros.bag import reader\n")
+    b = _imports_of(
+        PKG / "bag" / "reader.py",
+        "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    import mc_ros.bag.y\n"
+        "def f():\n    from mc_ros.bag.y import g\n",
+    )
+    c = _imports_of(PKG / "bag" / "y.py", "import mc_ros.bag.x\n")
+    modules = package_modules() | {"mc_ros.bag.x", "mc_ros.bag.y"}
+    (cycle,) = import_cycles(a + b + c, modules)
+    assert not import_cycles(a + b[:2] + c, modules)  # without the function's import: none
+    assert [imp.importer for imp in cycle] == ["mc_ros.bag.reader", "mc_ros.bag.y", "mc_ros.bag.x"]
+    assert _cycle_text(cycle).splitlines()[0] == (
+        "mc_ros.bag.reader -> mc_ros.bag.y -> mc_ros.bag.x -> mc_ros.bag.reader"
+    )
+    assert "mc_ros/bag/reader.py:5: mc_ros.bag.reader imports mc_ros.bag.y" in _cycle_text(cycle)
+
+
+def test_no_import_cycles():
+    cycles = import_cycles(all_imports())
+    if cycles:
+        pytest.fail(
+            "import cycles between mc_ros modules:\n"
+            + "\n".join(f"  {_cycle_text(c)}" for c in cycles),
+            pytrace=False,
+        )
 
 
 def test_every_module_is_in_a_layer_package():
@@ -283,9 +420,7 @@ def test_ros_does_not_import_offline():
 
 
 def test_exempt_modules_import_no_layer():
-    _report(
-        exempt_imports_layer(all_imports()), "mc_ros/__init__.py or _compat.py importing a layer"
-    )
+    _report(exempt_imports_layer(all_imports()), "mc_ros/__init__.py importing a layer")
 
 
 @pytest.mark.parametrize("layer", [layer for layer in LAYERS if FORBIDDEN_THIRD_PARTY[layer]])
@@ -312,8 +447,11 @@ def test_no_private_names_imported_across_modules():
 
 #: module -> top-level packages it must not load (transitively) when imported. The layer's
 #: rule, plus start-up promises: mc_stability / mc_phase_diagram never load numba or mcap,
-#: and mc_replay loads rclpy only once playing starts (argument and bag errors need no ROS).
+#: and mc_replay loads rclpy only once playing starts (argument and bag errors need no ROS),
+#: the Foxglove SDK only with --foxglove.
 RUNTIME_EXTRA: dict[str, tuple[str, ...]] = {
+    "mc_ros": ("numpy", "scipy", "numba", "matplotlib", "dask", "mcap", *FOXGLOVE, *ROS)
+    + tuple(f"mc_ros.{layer}" for layer in LAYERS),
     "mc_ros.core": (),
     "mc_ros.core.params": (),
     "mc_ros.core.model": (),
@@ -334,6 +472,8 @@ RUNTIME_EXTRA: dict[str, tuple[str, ...]] = {
 
 
 def _runtime_forbidden(module: str) -> tuple[str, ...]:
+    if module in EXEMPT:  # the front door: its own list
+        return RUNTIME_EXTRA[module]
     layer = layer_of(module)
     assert layer is not None, module
     return tuple(dict.fromkeys(FORBIDDEN_THIRD_PARTY[layer] + RUNTIME_EXTRA[module]))

@@ -3,8 +3,7 @@ the paper's (the population theory, the stochastic ensemble).
 
 The rates of docs/analysis.md are measured by bench/bench_load_and_fail.py over many seeds;
 these tests check the same things on a few. The population theory's keys are checked against
-the real module (mc_ros.core.population); while it is not installed those tests are skipped
-and the absent-theory behaviour is checked instead.
+the real theory (the registry's ``population``, mc_ros.core.population).
 """
 
 import json
@@ -27,7 +26,6 @@ from mc_ros.offline.session import record_session
 REPO = Path(__file__).resolve().parents[1]
 DT = 0.005
 ROLES = ("n_m", "n_c", "x_c", "y", "traction")
-POPULATION = "mc_ros.core.population"
 
 DEFAULT = load_params("stochastic_cycles")[0]
 

@@ -23,14 +23,7 @@ from mc_ros.core.params import ParameterError, Params
 from mc_ros.offline import mc_simulate as simulate
 from mc_ros.offline.sweep import mc_sweep
 from mc_ros.offline.sweep.grid import Grid, derive_seed, parse_axis
-from mc_ros.offline.sweep.run import (
-    PHASE_CODES,
-    PointSpec,
-    RunSpec,
-    population_module,
-    simulate_arrays,
-    summarise,
-)
+from mc_ros.offline.sweep.run import PHASE_CODES, PointSpec, RunSpec, simulate_arrays, summarise
 from mc_ros.offline.sweep.store import POINT_VARIABLES, RUN_VARIABLES
 
 REPO = Path(__file__).resolve().parent.parent
@@ -395,13 +388,7 @@ def test_keep_series_and_point_predictions(tmp_path):
     np.testing.assert_array_equal(ds.traction_series.values[0, 0, 1], arrays["traction"])
     np.testing.assert_array_equal(ds.time.values, arrays["t"])
     # predictions with the mean-field ODE (no --no-limit-cycle): as PointSpec computes them
-    want = (
-        PointSpec(
-            index=(0, 0), parameters=spec.parameters, population=population_module() is not None
-        )
-        .compute()
-        .values
-    )
+    want = PointSpec(index=(0, 0), parameters=spec.parameters).compute().values
     for name, value in want.items():
         np.testing.assert_array_equal(ds[name].values[0, 0], value, err_msg=name)
 
@@ -409,6 +396,7 @@ def test_keep_series_and_point_predictions(tmp_path):
 # -- Dask ---------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_local_cluster_equals_in_process(reference, tmp_path):
     out = tmp_path / "local.zarr"
     proc = _cli(*SWEEP, "--workers", "2", "--dashboard-address", "127.0.0.1:0", "--out", str(out))
@@ -422,6 +410,7 @@ def _computed_chunks(store: Path) -> int:
     return sum(len(files) for _, _, files in os.walk(d)) if d.is_dir() else 0
 
 
+@pytest.mark.slow
 def test_resume_after_kill_computes_only_the_missing_runs(reference, tmp_path):
     out = tmp_path / "killed.zarr"
     argv = [
@@ -474,6 +463,7 @@ def _stop(proc):
             proc.wait(timeout=10)
 
 
+@pytest.mark.slow
 def test_external_scheduler_and_workers_on_loopback_one_killed(reference, tmp_path):
     """A real ``dask scheduler`` and two ``dask worker`` processes on 127.0.0.1; one worker is
     killed (SIGKILL) once runs arrive: Dask reschedules its runs, the values are the same."""

@@ -44,6 +44,7 @@ from foxglove.websocket import (
 )
 
 from mc_ros.bag.msgdefs import message_definition, service_definitions
+from mc_ros.util.errors import McRosError
 
 __all__ = [
     "DEFAULT_ADDRESS",
@@ -70,7 +71,7 @@ DEFAULT_BACKLOG = 1024
 LOOPBACK_ADDRESSES = frozenset({"127.0.0.1", "localhost", "::1"})
 
 
-class FoxgloveError(Exception):
+class FoxgloveError(McRosError, RuntimeError):
     """The server cannot start (port taken, bad address); one line for the user."""
 
 

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -204,7 +204,7 @@ class Bag:
         return dict(p) if isinstance(p, dict) else None
 
     def params(self):
-        """The start parameters as :class:`mc_ros.params.Params` (None if not recorded)."""
+        """The start parameters as :class:`mc_ros.core.params.Params` (None if not recorded)."""
         p = self.parameters
         if p is None:
             return None
@@ -356,7 +356,7 @@ def read_bag(
     )
 
 
-def stamp_origin_ns(mc_ros: dict[str, Any]) -> tuple[int | None, str]:
+def stamp_origin_ns(mc_ros: Mapping[str, Any]) -> tuple[int | None, str]:
     """(``stamp_origin_ns`` of the ``mc_ros`` record [ns], "") when it is a time stamp (an
     integer in [0, 2**63), what an MCAP log time can be), else (None, why it is ignored; ""
     when there is none)."""

@@ -37,17 +37,19 @@ import numpy as np
 from mc_ros.core import model
 from mc_ros.core.labels import TrajectoryKind
 from mc_ros.core.params import PARAM_SPECS, ParameterError, Params, load_params, parse_overrides
+from mc_ros.core.theory import Theory, get_theory, theory_names
 from mc_ros.offline import plots
+from mc_ros.util.cli import console_main
+from mc_ros.util.cli_types import OneLineParser, add_parameter_options, parameter_overrides
 from mc_ros.util.progress import Progress
 
 EXIT_USAGE = 2
-#: ``--theory`` choices: the paper's mean-field ODE (default) and the population model
-THEORIES = ("meanfield", "population")
-#: grid points per axis: the paper's theory (cheap) and the population model (~0.2 s a point)
-DEFAULT_POINTS = {"meanfield": 400, "population": 12}
+#: ``--theory`` choices: the registered theories (:data:`mc_ros.core.theory.THEORIES`); the
+#: grid points per axis default to each theory's ``default_grid_points``
+THEORIES = theory_names()
 #: the paper's lines under a population diagram: points per axis
 PAPER_OVERLAY_POINTS = 200
-#: phase codes of the population grid (NFP: not drawn)
+#: phase codes of a theory's N_c-v_u grid (NFP: not drawn)
 POPULATION_CODES = {"S": 0, "SS": 1, "US": 2, "U": 3, "NFP": 4}
 PSEUDO = ("Omega",)
 UNITS = {
@@ -213,15 +215,14 @@ def figure_specs(n: int) -> dict:
     }
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
+def build_parser() -> argparse.ArgumentParser:
+    ap = OneLineParser(
         prog="mc_phase_diagram",
         description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="\n\n".join(__doc__.split("\n\n")[1:]),
     )
-    ap.add_argument("overrides", nargs="*", metavar="name=value", help="SI parameter overrides")
-    ap.add_argument("--params-file", metavar="YAML", help="ROS 2 parameter file or preset name")
+    add_parameter_options(ap, "parameters", positional=True)
     ap.add_argument(
         "--figure",
         action="append",
@@ -252,18 +253,20 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--out", default="phase_diagrams", help="output directory")
     ap.add_argument("--no-plot", action="store_true", help="write data only")
-    args = ap.parse_args(argv)
+    return ap
+
+
+@console_main("mc_phase_diagram")
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    theory = get_theory(args.theory)
     if args.points is None:
-        args.points = DEFAULT_POINTS[args.theory]
-    if args.theory == "population":
-        return population_main(args)
-    try:
-        if args.points < 2 or args.points > 4000:
-            raise ParameterError(f"--points = {args.points} out of range [2, 4000]")
-        jobs = _jobs(args)
-    except (ParameterError, ValueError) as exc:
-        print(f"mc_phase_diagram: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        args.points = theory.default_grid_points
+    if theory.grid_parameters is not None:  # a theory of the N_c-v_u plane only
+        return population_main(args, theory)
+    if args.points < 2 or args.points > 4000:
+        raise ParameterError(f"--points = {args.points} out of range [2, 4000]")
+    jobs = _jobs(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for name, (p, (xn, xs), (yn, ys), title) in jobs.items():
@@ -277,19 +280,29 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def population_compute(
-    p: Params, N_c: np.ndarray, v_u: np.ndarray, processes: int = 2, progress: bool = True
+    p: Params,
+    N_c: np.ndarray,
+    v_u: np.ndarray,
+    processes: int = 2,
+    progress: bool = True,
+    theory: Theory | None = None,
 ) -> dict:
-    """The population model's phase codes (0 S, 1 SS, 2 US, 3 U, 4 NFP), frequency [Hz] and
-    rightmost real part [1/s] on the N_c x v_u grid; arrays of shape (len(v_u), len(N_c)),
-    rows along v_u as :func:`compute` has them."""
-    from mc_ros.core import population
-
+    """A theory's (default: the population model's) phase codes (0 S, 1 SS, 2 US, 3 U, 4 NFP),
+    frequency [Hz] and rightmost real part [1/s] on the N_c x v_u grid
+    (:meth:`~mc_ros.core.theory.Theory.phase_grid`); arrays of shape (len(v_u), len(N_c)),
+    rows along v_u as :func:`compute` has them (``leading_real`` NaN where the theory has
+    none)."""
+    theory = theory if theory is not None else get_theory("population")
     bar = Progress(len(N_c) * len(v_u), "auto" if progress else "never", unit="points", digits=0)
     try:
-        d = population.phase_diagram(p, N_c, v_u, processes=processes, progress=bar.update)
+        grid = theory.phase_grid(
+            p, {"N_c": N_c, "v_u": v_u}, processes=processes, progress=bar.update
+        )
     finally:
         bar.close()
-    codes = np.vectorize(lambda s: POPULATION_CODES.get(str(s), 4))(d["phase"]).astype(float)
+    codes = grid.codes(tuple(POPULATION_CODES)).astype(float)
+    lead = grid.leading_real if grid.leading_real is not None else np.full(codes.shape, np.nan)
+    d = {"frequency_hz": grid.frequency_hz, "leading_real": lead}
     return {
         "x_name": "N_c",
         "y_name": "v_u",
@@ -354,30 +367,29 @@ def _population_plane(args) -> tuple[Params, np.ndarray, np.ndarray, str]:
         )
     if args.processes < 1:
         raise ParameterError(f"--processes = {args.processes} must be >= 1")
-    p, _ = load_params(args.params_file, args.overrides)
+    p, _ = load_params(args.params_file, parameter_overrides(args))
     n = args.points
     if not (args.x or args.y):
         return p, np.linspace(0.5, 15.0, n), np.linspace(0.1e-6, 9.26e-6, n), "fig3a"
     if not (args.x and args.y) or args.x[0] != "N_c" or args.y[0] != "v_u":
         raise ParameterError("--theory population: give --x N_c LO HI --y v_u LO HI")
     (_, x0, x1), (_, y0, y1) = args.x, args.y
-    lo_x, hi_x, lo_y, hi_y = float(x0), float(x1), float(y0), float(y1)
+    lo_x, hi_x = _bound("--x", x0), _bound("--x", x1)
+    lo_y, hi_y = _bound("--y", y0), _bound("--y", y1)
     if not (0 < lo_x < hi_x and 0 < lo_y < hi_y and math.isfinite(hi_x * hi_y)):
         raise ParameterError("--theory population: need 0 < LO < HI on both axes")
     return p, np.linspace(lo_x, hi_x, n), np.linspace(lo_y, hi_y, n), "N_c_v_u"
 
 
-def population_main(args) -> int:
-    """``mc_phase_diagram --theory population``."""
-    try:
-        p, N_c, v_u, plane = _population_plane(args)
-    except (ParameterError, ValueError) as exc:
-        print(f"mc_phase_diagram: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+def population_main(args: argparse.Namespace, theory: Theory | None = None) -> int:
+    """``mc_phase_diagram --theory NAME`` for a theory of the N_c-v_u plane (default: the
+    population model): its diagram with the paper's lines overlaid."""
+    theory = theory if theory is not None else get_theory("population")
+    p, N_c, v_u, plane = _population_plane(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    data = population_compute(p, N_c, v_u, args.processes)
-    name = f"population_{plane}"
+    data = population_compute(p, N_c, v_u, args.processes, theory=theory)
+    name = f"{theory.name}_{plane}"
     np.savez_compressed(out / f"{name}.npz", **data)
     if not args.no_plot:
         m = PAPER_OVERLAY_POINTS
@@ -400,14 +412,22 @@ def population_main(args) -> int:
     return 0
 
 
+def _bound(option: str, text: str) -> float:
+    """An axis end of ``--x``/``--y`` as a number (ParameterError naming it otherwise)."""
+    try:
+        return float(text)
+    except ValueError:
+        raise ParameterError(f"{option}: {text!r} is not a number") from None
+
+
 def _jobs(args) -> dict:
     if args.x or args.y:
         if not (args.x and args.y):
             raise ParameterError("--x and --y go together")
-        p, _ = load_params(args.params_file, args.overrides)
+        p, _ = load_params(args.params_file, parameter_overrides(args))
         axes = []
         for name, lo, hi in (args.x, args.y):
-            lo_f, hi_f = float(lo), float(hi)
+            lo_f, hi_f = _bound(f"axis {name}", lo), _bound(f"axis {name}", hi)
             if not (math.isfinite(lo_f) and math.isfinite(hi_f) and lo_f < hi_f):
                 raise ParameterError(f"axis {name}: need finite LO < HI, got {lo} {hi}")
             _si_axes(p, {name: np.array([lo_f])})
@@ -428,7 +448,7 @@ def _jobs(args) -> dict:
             p, xa, ya, title = specs[k]
             if args.params_file:
                 p = load_params(args.params_file)[0]
-            p = p.replace(**parse_overrides(args.overrides))
+            p = p.replace(**parse_overrides(parameter_overrides(args)))
             jobs[k] = (p, xa, ya, title)
     return jobs
 

@@ -12,7 +12,8 @@ With ``-p foxglove:=true`` sim_node serves the Foxglove WebSocket protocol
   ``ros2 param set``: a refused value changes nothing and its reason goes to the client as a
   status message; an accepted one shows on DDS and in the recording's /parameter_events.
   Changes made over DDS reach the subscribed clients too;
-* the node's ``~/reset`` and ``~/pause`` services, whose own callbacks answer.
+* the node's ``~/reset`` and ``~/pause`` services (given to :func:`start`), whose own
+  callbacks answer.
 
 Requests from Foxglove arrive on the SDK's threads; they are run on the node's executor (a
 guard condition), so they never race the tick. A request the executor does not take within
@@ -20,8 +21,11 @@ guard condition), so they never race the tick. A request the executor does not t
 keeps a bounded backlog per client and drops a slow client's oldest messages.
 
 The hooks in the node: :func:`start` after the publishers and services exist,
-:meth:`FoxgloveBridge.publish_batch` after each batch went out on DDS, and
-:meth:`FoxgloveBridge.close` at shutdown.
+:meth:`FoxgloveBridge.publish_batch` after each batch went out on DDS,
+:meth:`FoxgloveBridge.publish_diagnostics` after each /diagnostics status (from
+:class:`~mc_ros.ros.diagnostics.NodeDiagnostics`, which also shows
+:meth:`FoxgloveBridge.diagnostics_values`), and :meth:`FoxgloveBridge.close` at shutdown.
+Only the node's public rclpy API is used (parameters, guard conditions, logger, names).
 """
 
 from __future__ import annotations
@@ -35,9 +39,13 @@ from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterNotDeclaredException
+from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.service import Service
 
+from mc_ros.bag import StreamBatch
 from mc_ros.bag.foxglove import FoxgloveError, FoxgloveServer, ServiceSpec, is_loopback
 from mc_ros.core.params import ParameterError
 
@@ -54,6 +62,8 @@ __all__ = [
 REQUEST_TIMEOUT_S = 5.0
 #: The node's services offered to Foxglove (private names, resolved under the node).
 SERVICES = ("reset", "pause")
+#: The key of the /diagnostics publisher in the node's publishers.
+DIAGNOSTICS = "/diagnostics"
 #: Seconds of the node's output each client's backlog holds before its oldest are dropped.
 BACKLOG_S = 2.0
 
@@ -67,7 +77,7 @@ def msgtype_of(cls: Any) -> str:
 class _Executor:
     """Runs functions on the node's executor: callers on other threads wait for the result."""
 
-    def __init__(self, node: Any):
+    def __init__(self, node: Node):
         self._jobs: queue.SimpleQueue = queue.SimpleQueue()
         self._closed = False
         self._guard = node.create_guard_condition(self._drain)
@@ -119,16 +129,16 @@ class _Executor:
 class _NodeParameters:
     """The node's parameters for the Parameters panel (a ``ParameterSource``)."""
 
-    def __init__(self, node: Any, executor: _Executor):
+    def __init__(self, node: Node, executor: _Executor):
         self.node = node
         self.executor = executor
         #: a Foxglove request is being applied (the SDK sends its result to the clients)
         self.setting = False
 
     def _values(self, names: Sequence[str]) -> dict[str, Any]:
-        params = self.node.get_parameters_by_prefix("")
-        wanted = names or sorted(params)
-        return {n: _plain(params[n].value) for n in wanted if n in params}
+        known = self.node.get_parameters_by_prefix("")  # (only its names are used)
+        wanted = [n for n in (names or sorted(known)) if n in known]
+        return {p.name: _plain(p.value) for p in self.node.get_parameters(wanted)}
 
     def get_parameters(self, names: Sequence[str]) -> dict[str, Any]:
         return self.executor.run(lambda: self._values(names), "get parameters")
@@ -172,7 +182,13 @@ class FoxgloveBridge:
     """sim_node's Foxglove server (see the module docstring); made by :func:`start`."""
 
     def __init__(
-        self, node: Any, publishers: Mapping[str, Any], address: str, port: int, backlog: int
+        self,
+        node: Node,
+        publishers: Mapping[str, Publisher],
+        services: Sequence[Service],
+        address: str,
+        port: int,
+        backlog: int,
     ):
         self.node = node
         self._executor = _Executor(node)
@@ -180,13 +196,10 @@ class FoxgloveBridge:
         self._topic = {key: pub.topic_name for key, pub in publishers.items()}
         channels = {pub.topic_name: msgtype_of(pub.msg_type) for pub in publishers.values()}
         fqn = node.get_fully_qualified_name()
-        services = []
-        for srv in getattr(node, "services", []):
-            name = srv.service_name
-            if name in {f"{fqn}/{s}" for s in SERVICES}:
-                services.append(
-                    ServiceSpec(name, msgtype_of(srv.srv_type), self._service_handler(srv))
-                )
+        specs = [
+            ServiceSpec(srv.service_name, msgtype_of(srv.srv_type), self._service_handler(srv))
+            for srv in services
+        ]
         self._parameters = _NodeParameters(node, self._executor)
         self.server = FoxgloveServer(
             channels,
@@ -194,16 +207,15 @@ class FoxgloveBridge:
             address=address,
             port=port,
             parameters=self._parameters,
-            services=services,
+            services=specs,
             backlog=backlog,
             on_warning=lambda text: node.get_logger().warning(text),
         )
         self.messages = 0
         node.add_post_set_parameters_callback(self._parameters_changed)
-        self._wrap_diagnostics(publishers)
 
     # -- data ---------------------------------------------------------------------------------
-    def publish_batch(self, batch: Any) -> None:
+    def publish_batch(self, batch: StreamBatch) -> None:
         """A batch of samples as published on DDS (``StreamBatch``: stamps, datas per key)."""
         stamps = batch.stamps
         log_many = self.server.log_many
@@ -211,25 +223,9 @@ class FoxgloveBridge:
             log_many(self._topic[key], datas, stamps)
         self.messages += len(stamps) * len(batch.datas)
 
-    def _wrap_diagnostics(self, publishers: Mapping[str, Any]) -> None:
-        """Messages published as objects (/diagnostics) go to Foxglove serialized, at their
-        header stamp."""
-        for key, pub in publishers.items():
-            if key.startswith("/"):  # the streams' keys are relative (their batches)
-                original = pub.publish
-                topic = pub.topic_name
-
-                def publish(msg, original=original, topic=topic):
-                    original(msg)
-                    self._log_object(topic, msg)
-
-                pub.publish = publish
-
-    def _log_object(self, topic: str, msg: Any) -> None:
-        data = msg if isinstance(msg, bytes) else bytes(serialize_message(msg))
-        stamp = getattr(getattr(msg, "header", None), "stamp", None)
-        t = stamp.sec * 1_000_000_000 + stamp.nanosec if stamp is not None else 0
-        self.server.log(topic, data, t)
+    def publish_diagnostics(self, data: bytes, stamp_ns: int) -> None:
+        """A /diagnostics status as published on DDS (CDR), at its header stamp [ns]."""
+        self.server.log(self._topic[DIAGNOSTICS], data, stamp_ns)
         self.messages += 1
 
     # -- parameters ---------------------------------------------------------------------------
@@ -244,8 +240,9 @@ class FoxgloveBridge:
             self.node.get_logger().warning(f"Foxglove: parameter update not sent: {exc}")
 
     # -- services -----------------------------------------------------------------------------
-    def _service_handler(self, srv: Any) -> Callable[[bytes], bytes]:
-        srv_type, name = srv.srv_type, srv.service_name
+    def _service_handler(self, srv: Service) -> Callable[[bytes], bytes]:
+        srv_type: Any = srv.srv_type  # a generated service class (Request, Response)
+        name = srv.service_name
 
         def handler(payload: bytes) -> bytes:
             try:
@@ -278,25 +275,35 @@ class FoxgloveBridge:
         self.server.close()
 
 
-def _backlog(publishers: Mapping[str, Any], publish_rate: float) -> int:
+def _backlog(publishers: Mapping[str, Publisher], publish_rate: float) -> int:
     """:data:`BACKLOG_S` of the node's messages (every stream at ``publish_rate``), >= 1024."""
     return int(max(1024, math.ceil(len(publishers) * publish_rate * BACKLOG_S)))
 
 
-def start(node: Any, publishers: Mapping[str, Any], publish_rate: float) -> FoxgloveBridge | None:
+def start(
+    node: Node,
+    publishers: Mapping[str, Publisher],
+    *,
+    services: Sequence[Service],
+    publish_rate: float,
+) -> FoxgloveBridge | None:
     """The node's Foxglove server when its parameter ``foxglove`` is true, else None.
 
     ``publishers``: the node's key of each publisher (``n_m`` ... ``traction`` as in its
-    batches, ``/diagnostics``) -> the rclpy publisher. When the server cannot start (the port
-    is taken, an address that is not this machine's) a :class:`ParameterError` says so, which
-    ends sim_node at start with one line and exit status 2."""
+    batches, ``/diagnostics``) -> the rclpy publisher; ``services``: the services offered to
+    the clients (sim_node: ``~/reset``, ``~/pause``); ``publish_rate`` [Hz]: sizes each
+    client's backlog. When the server cannot start (the port is taken, an address that is not
+    this machine's) a :class:`ParameterError` says so, which ends sim_node at start with one
+    line and exit status 2."""
     if not bool(node.get_parameter("foxglove").value):
         return None
     address = str(node.get_parameter("foxglove_address").value).strip()
     port = int(node.get_parameter("foxglove_port").value)
     log = node.get_logger()
     try:
-        bridge = FoxgloveBridge(node, publishers, address, port, _backlog(publishers, publish_rate))
+        bridge = FoxgloveBridge(
+            node, publishers, services, address, port, _backlog(publishers, publish_rate)
+        )
     except FoxgloveError as exc:  # at start: one line, exit status 2, as a bad parameter
         raise ParameterError(f"foxglove_address/foxglove_port: {exc}") from None
     where = bridge.server.url

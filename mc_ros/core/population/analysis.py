@@ -18,6 +18,7 @@ from mc_ros.core.params import Params
 from mc_ros.core.population.grid import PopulationError
 from mc_ros.core.population.stability import pick_stable, stability
 from mc_ros.core.population.steady import steady_states
+from mc_ros.util.cli import children_ignore_sigint
 
 __all__ = ["analyse", "hopf_points_vu", "hopf_points_Nc", "phase_diagram", "THEORY"]
 
@@ -31,7 +32,7 @@ NONSMOOTH_NOTE = (
     "Eigenvalues are those of the centred-transport grid Jacobian: their sign is "
     "robust, their size is not converged; decide stability with integrate()"
 )
-#: what ``analyse`` says for ``compliant_substrate = true`` (issue 11)
+#: what ``analyse`` says for ``compliant_substrate = true``
 RIGID_NOTE = (
     "compliant_substrate = true: the population model is for a rigid substrate (the "
     "clutches load against a fixed anchor); k_s is ignored here"
@@ -64,7 +65,7 @@ def analyse(p: Params, resolution: float = 1.0) -> dict:
     apply ``error`` (why the phase is NFP), ``note`` (k_off = 0 at V = 0; a compliant
     substrate, which this model ignores). Never raises for bad model input."""
     out = _empty()
-    notes = [RIGID_NOTE] if getattr(p, "compliant_substrate", False) else []
+    notes = [RIGID_NOTE] if p.compliant_substrate else []
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # sparse solver notes; failures are caught
@@ -79,7 +80,8 @@ def analyse(p: Params, resolution: float = 1.0) -> dict:
         return _with_notes(out, notes)
     fp = pick_stable(sss)
     out["phase"] = fp.phase
-    out["eigenvalues"] = [[float(e.real), float(e.imag)] for e in fp.eigenvalues[:8]]
+    ev = fp.eigenvalues if fp.eigenvalues is not None else np.zeros(0, complex)
+    out["eigenvalues"] = [[float(e.real), float(e.imag)] for e in ev[:8]]
     out["oscillation_frequency_hz"] = fp.oscillation_frequency_hz
     out["fixed_point"] = {k: v for k, v in fp.as_dict().items() if k != "phase"}
     out["steady_states"] = [s.as_dict() for s in sss]
@@ -107,10 +109,7 @@ def _growth(p: Params) -> tuple[float, float | None, str]:
 
 
 def _hopf_scan(p: Params, name: str, values: np.ndarray) -> dict:
-    g = []
-    for v in values:
-        g.append(_growth(p.replace(**{name: float(v)}))[0])
-    g = np.array(g)
+    g = np.array([_growth(p.replace(**{name: float(v)}))[0] for v in values])
     pts = []
     for i in range(len(values) - 1):
         if np.isfinite(g[i]) and np.isfinite(g[i + 1]) and np.sign(g[i]) != np.sign(g[i + 1]):
@@ -180,7 +179,8 @@ def _pool_map(jobs: list, processes: int, progress: Callable[[int], None] | None
     saved = {k: os.environ.get(k) for k in WORKER_ENV}
     os.environ.update(WORKER_ENV)
     try:
-        pool = mp.get_context("spawn").Pool(processes)
+        with children_ignore_sigint():  # Ctrl-C: this process ends the pool, quietly
+            pool = mp.get_context("spawn").Pool(processes)
     finally:
         for k, v in saved.items():
             if v is None:

@@ -116,7 +116,6 @@ class Operators:
     kc: np.ndarray = None
     ym: np.ndarray = None  #: int y rho dy = ym . m
     xm: np.ndarray = None  #: int x q dx = xm . c
-    lost_step: np.ndarray = None
 
     def D(self, which, sign):
         store, g = (self.Dm, self.gm) if which == "m" else (self.Dc, self.gc)
@@ -204,7 +203,8 @@ def dynamic_operators(
     k_hi = int(math.ceil((stall_extension(p) + Y) / p.sigma)) + 1
     if refine:
         h, r = 1.0 / M, LAYER_RATIO ** (1 / resolution)
-        geo, w = [], min(refine / resolution, h)
+        geo: list[float] = []
+        w = min(refine / resolution, h)
         while w < h and sum(geo) + w < 0.25:
             geo.append(w)
             w *= r

@@ -19,6 +19,7 @@ import numpy as np
 from mc_ros.core.labels import ObservedClass, Phase, TrajectoryKind
 from mc_ros.offline.analysis.signals import SignalStats
 from mc_ros.offline.analysis.slips import Slips, detect_slips, load_and_fail, slip_signal
+from mc_ros.sim import MODELS
 
 __all__ = ["CLASSES", "Rule", "classify_signals", "expected_classes", "agreement", "segment_slips"]
 
@@ -196,9 +197,11 @@ def _runaway(
 
 def _steady(x: SignalStats, rule: Rule, ev: dict[str, Any]) -> ObservedClass | None:
     """Step 2, steady: the standard deviation of x_c is a tiny fraction of its mean."""
-    rel = x.std / abs(x.mean) if x.mean else (0.0 if x.std == 0 else math.inf)
+    std, mean = x.std, x.mean
+    assert std is not None and mean is not None  # classify_signals: x.std set, so is x.mean
+    rel = std / abs(mean) if mean else (0.0 if std == 0 else math.inf)
     ev["relative_std"] = rel if math.isfinite(rel) else None
-    if x.std <= rule.steady_rel_std * abs(x.mean) or x.std == 0.0:
+    if std <= rule.steady_rel_std * abs(mean) or std == 0.0:
         ev["reason"] = f"std of x_c is {rel:.1e} of its mean (<= {rule.steady_rel_std:g})"
         return ObservedClass.STEADY
     return None
@@ -380,7 +383,7 @@ def agreement(
                 "load (docs/kernel.md), so it does not apply here: compare with the "
                 "population theory and the stochastic ensemble"
             )
-        elif model == "stochastic":
+        elif model is not None and model in MODELS and MODELS[model].integral_counts:
             note += (
                 "; the stochastic model (finite N_m, N_c) does not follow the mean-field "
                 "prediction here"

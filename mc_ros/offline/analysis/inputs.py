@@ -1,8 +1,7 @@
 """The analysis input: a recorded session (bag directory or bare ``.mcap``) as numpy arrays.
 
 rclpy-free. (Named ``inputs`` rather than ``recording`` so as not to be confused with the bag
-layer, :mod:`mc_ros.bag`, which reads and writes the files; the 0.1 path
-``mc_ros.analysis.recording`` is an alias of this module.)
+layer, :mod:`mc_ros.bag`, which reads and writes the files.)
 
 :func:`load_recording` reads with :func:`mc_ros.bag.read_bag` (ours or any ROS 2 MCAP
 with the same topics and types: rosbag2, rosbags, ...), maps topics to the signal roles
@@ -26,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from mc_ros.core.params import PARAM_SPECS, ParameterError, Params
+from mc_ros.util.errors import McRosError
 
 __all__ = [
     "Recording",
@@ -58,7 +58,7 @@ ROLE_TYPES = {
 KNOWN_EXTRA = ("/parameter_events", "/diagnostics", "/clock", "/rosout", "/tf", "/tf_static")
 
 
-class RecordingInputError(ValueError):
+class RecordingInputError(McRosError, ValueError):
     """The input cannot be analysed (one line: path and cause)."""
 
 

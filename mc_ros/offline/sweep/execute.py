@@ -20,8 +20,11 @@ import traceback
 import uuid
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from mc_ros.offline.sweep.run import PointSpec, Result, RunSpec, compute
+from mc_ros.util.cli import children_ignore_sigint
+from mc_ros.util.errors import McRosError
 
 __all__ = [
     "SchedulerError",
@@ -39,7 +42,7 @@ Task = RunSpec | PointSpec
 OnResults = Callable[[list[Result]], None]
 
 
-class SchedulerError(Exception):
+class SchedulerError(McRosError):
     """The scheduler cannot be reached or the cluster cannot start (one line)."""
 
 
@@ -81,7 +84,7 @@ def run_in_process(
 @contextlib.contextmanager
 def dask_client(
     scheduler: str | None, *, workers: int, dashboard_address: str | None, connect_timeout_s: float
-) -> Iterator[object]:
+) -> Iterator[Any]:
     """A connected :class:`dask.distributed.Client`: of a new LocalCluster on 127.0.0.1
     (``scheduler`` None) or of the scheduler at ``scheduler``. Closed (the local cluster shut
     down) on exit."""
@@ -91,14 +94,17 @@ def dask_client(
     try:
         if scheduler is None:
             try:
-                cluster = LocalCluster(
-                    n_workers=workers,
-                    threads_per_worker=1,
-                    processes=True,
-                    host="127.0.0.1",
-                    dashboard_address=dashboard_address,
-                    silence_logs=logging.ERROR,
-                )
+                # Ctrl-C reaches the whole process group: the workers inherit SIGINT ignored,
+                # so only this process reacts (one line) and shuts the cluster down.
+                with children_ignore_sigint():
+                    cluster = LocalCluster(
+                        n_workers=workers,
+                        threads_per_worker=1,
+                        processes=True,
+                        host="127.0.0.1",
+                        dashboard_address=dashboard_address,
+                        silence_logs=logging.ERROR,
+                    )
             except Exception as exc:  # noqa: BLE001 - one line, not a traceback
                 raise SchedulerError(
                     f"cannot start a local Dask cluster: {type(exc).__name__}: {exc}"

@@ -46,6 +46,7 @@ from mc_ros.offline.sweep.run import (
     TRAJECTORY_CODES,
     Result,
 )
+from mc_ros.util.errors import McRosError
 
 __all__ = [
     "SweepStore",
@@ -63,7 +64,7 @@ LOCK_NAME = ".mc_sweep.lock"
 _CONCURRENCY = 64
 
 
-class SweepStoreError(Exception):
+class SweepStoreError(McRosError):
     """The store cannot be used for this sweep (one line: path and why)."""
 
 
@@ -114,9 +115,7 @@ POINT_VARIABLES: dict[str, Variable] = {
     "paper_mean_field_class": Variable(
         "int8", -1, "1", "fate of the mean-field ODE", TRAJECTORY_CODES
     ),
-    "population_phase": Variable(
-        "int8", -1, "1", "phase of the population model (issue 14)", PHASE_CODES
-    ),
+    "population_phase": Variable("int8", -1, "1", "phase of the population model", PHASE_CODES),
     "population_frequency_hz": _f("Hz", "oscillation frequency of the population model"),
 }
 _SEED = Variable(

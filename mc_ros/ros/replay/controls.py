@@ -108,16 +108,27 @@ class Controls:
         self.foxglove: Any = None
         self.position_ns = 0  #: recorded time of the playback position
         self.ended = False
+        self._served = False
 
     # -- hooks --------------------------------------------------------------------------------
-    def start(self, player: Any) -> None:
-        """After the player's publishers exist: keyboard reader and Foxglove server."""
-        self.position_ns = player.plan.t_start_ns
+    def serve(self, plan: Any) -> None:
+        """With ``--foxglove``: the Foxglove server of ``plan``, before ROS starts (a port that
+        cannot be served is a :class:`~mc_ros.bag.foxglove.FoxgloveError`: one line, exit
+        status 2, nothing started). Requests that arrive before playing starts are kept."""
+        if self._served:
+            return
+        self._served = True
+        self.position_ns = plan.t_start_ns
         if self.foxglove_port is not None:
             from mc_ros.ros.replay.foxglove_player import FoxglovePlayback
 
-            self.foxglove = FoxglovePlayback(player.plan, self, self.foxglove_port)
+            self.foxglove = FoxglovePlayback(plan, self, self.foxglove_port)
             say(f"serving Foxglove on {self.foxglove.url} (Foxglove app: Open connection)")
+
+    def start(self, player: Any) -> None:
+        """After the player's publishers exist: the Foxglove server (unless :meth:`serve`
+        started it) and the keyboard reader."""
+        self.serve(player.plan)
         if self.keyboard_wanted:
             from mc_ros.ros.replay.keyboard import KeyboardControls
 
@@ -134,6 +145,7 @@ class Controls:
                 say("paused (space or Foxglove's play button to start)")
 
     def close(self) -> None:
+        """The terminal back, the Foxglove server stopped (idempotent)."""
         if self.keyboard is not None:
             self.keyboard.stop()
         if self.foxglove is not None:
@@ -163,7 +175,8 @@ class Controls:
         mono = time.monotonic
         stop = player.stop
         tr = self.transport
-        paused, rate, _, _ = tr.take()
+        # read, not taken: a seek or steps asked for before the loop runs are applied below
+        paused, rate = tr.paused, tr.rate
         anchor_wall, anchor_rec = start, p.t_start_ns
         version = -1
         i = 0

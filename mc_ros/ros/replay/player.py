@@ -14,7 +14,7 @@ import gc
 import math
 import sys
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,6 +22,9 @@ from mc_ros.ros.lifecycle import RosProcess, StopRequest, ros_process
 from mc_ros.ros.replay.failures import BLOCK_THRESHOLD_S, PROG, FailedPublishes, say
 from mc_ros.ros.replay.plan import CLOCK_TOPIC, Plan, qos_text
 from mc_ros.util.progress import StatusLine
+
+if TYPE_CHECKING:
+    from mc_ros.ros.replay.controls import Controls
 
 __all__ = ["Player", "rclpy_qos", "say", "PROG", "NODE_NAME"]
 
@@ -64,7 +67,11 @@ class Player(FailedPublishes):
     """Publishes a :class:`Plan` on its schedule (see the module docstring)."""
 
     def __init__(
-        self, plan: Plan, args: argparse.Namespace, ros_argv: list[str], controls: Any = None
+        self,
+        plan: Plan,
+        args: argparse.Namespace,
+        ros_argv: list[str],
+        controls: Controls | None = None,
     ):
         self.plan = plan
         #: keyboard / Foxglove / --start-paused (mc_ros.ros.replay.controls.Controls) or None
@@ -130,10 +137,9 @@ class Player(FailedPublishes):
         parameters the node declares at construction, ``use_sim_time`` ...) destroyed at once,
         before a subscriber can match it: a played ``/parameter_events`` carries the recorded
         events only. (The player declares no parameter afterwards.)"""
-        events = getattr(self.node, "_parameter_event_publisher", None)
-        if events is not None:
-            self.node.destroy_publisher(events)
-            self.node._parameter_event_publisher = None
+        from mc_ros.ros.rclpy_private import drop_parameter_events
+
+        drop_parameter_events(self.node)
 
     def _describe(self):
         p = self.plan
@@ -161,14 +167,6 @@ class Player(FailedPublishes):
             say(f"  {CLOCK_TOPIC}  publishing the recorded time at {self.args.clock:g} Hz")
 
     # -- waiting ------------------------------------------------------------------------------
-    def _sleep(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while not self.stop.requested:
-            left = end - time.monotonic()
-            if left <= 0:
-                return
-            time.sleep(min(left, 0.05))
-
     def _wait_for_subscribers(self, n: int) -> None:
         if n <= 0:
             return
@@ -216,7 +214,9 @@ class Player(FailedPublishes):
         """Publish /clock = recorded time at wall time ``now`` (clamped to the loop's span)."""
         rec = self.plan.t_start_ns + (now - self.loop_start) * self.rate * 1e9
         rec = int(min(max(rec, self.plan.t_start_ns), self.plan.t_end_ns))
-        self.clock_pub.publish(self._clock_bytes(rec))
+        pub = self.clock_pub
+        assert pub is not None  # ticks only with --clock
+        pub.publish(self._clock_bytes(rec))
 
     def _progress(self, now: float, i: int, final: bool = False) -> None:
         p = self.plan
