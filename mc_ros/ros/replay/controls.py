@@ -1,10 +1,11 @@
 """mc_replay's playback controls: pause, step, rate and seek, from the keyboard or Foxglove.
 
-:class:`Transport` is the shared, thread-safe state the controls change (paused, rate, steps
-asked for, a seek); :class:`Controls` is what :class:`~mc_ros.ros.replay.player.Player` calls
-when any control is on (a terminal's keyboard, ``--start-paused``, ``--foxglove``): it starts
-the keyboard reader (:mod:`~mc_ros.ros.replay.keyboard`) and the Foxglove server
-(:mod:`~mc_ros.ros.replay.foxglove_player`), and plays each loop with :meth:`Controls.play_once`,
+:class:`~mc_ros.ros.replay.transport.Transport` is the shared, thread-safe state the controls
+change (paused, rate, steps asked for, a seek); :class:`Controls` is what
+:class:`~mc_ros.ros.replay.player.Player` calls when any control is on (a terminal's keyboard,
+``--start-paused``, ``--foxglove``): it starts the Foxglove server
+(:mod:`~mc_ros.ros.replay.foxglove_player`) and the keyboard reader
+(:mod:`~mc_ros.ros.replay.keyboard`), and plays each loop with :meth:`Controls.play_once`,
 a schedule that can be paused, stepped, re-timed and moved:
 
 * message i goes out at ``anchor_wall + (log_time_i - anchor_rec) / rate``; pausing, a new
@@ -22,79 +23,18 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import threading
 import time
 from typing import Any
 
 import numpy as np
 
 from mc_ros.ros.replay.failures import BLOCK_THRESHOLD_S, say
+from mc_ros.ros.replay.transport import MIN_RATE, RATE_STEP, Transport
 
 __all__ = ["Transport", "Controls", "make_controls", "RATE_STEP", "MIN_RATE", "POLL_S"]
 
-#: Rate change of one up/down key press.
-RATE_STEP = 0.1
-#: The lowest rate the keys go down to.
-MIN_RATE = 0.1
 #: Longest sleep of the controlled loop [s]: how fast a key or a Foxglove request takes effect.
 POLL_S = 0.01
-
-
-class Transport:
-    """Playback state changed from other threads (keyboard, Foxglove); read by the loop."""
-
-    def __init__(self, rate: float, paused: bool = False):
-        self._lock = threading.Lock()
-        self.rate = float(rate)
-        self.paused = bool(paused)
-        self.steps = 0  #: messages to publish at once while paused
-        self.seek_ns: int | None = None
-        self.version = 0  #: bumped on every change (the loop re-reads)
-
-    def _changed(self) -> None:
-        self.version += 1
-
-    def toggle_pause(self) -> None:
-        with self._lock:
-            self.paused = not self.paused
-            self._changed()
-
-    def set_paused(self, paused: bool) -> None:
-        with self._lock:
-            if self.paused != bool(paused):
-                self.paused = bool(paused)
-                self._changed()
-
-    def step(self) -> None:
-        """Publish the next message (only while paused; ignored while playing)."""
-        with self._lock:
-            if self.paused:
-                self.steps += 1
-                self._changed()
-
-    def change_rate(self, delta: float) -> None:
-        with self._lock:
-            self.rate = max(MIN_RATE, round(self.rate + delta, 6))
-            self._changed()
-
-    def set_rate(self, rate: float) -> None:
-        if not (rate > 0 and math.isfinite(rate)):
-            return
-        with self._lock:
-            self.rate = float(rate)
-            self._changed()
-
-    def seek(self, recorded_ns: int) -> None:
-        with self._lock:
-            self.seek_ns = int(recorded_ns)
-            self._changed()
-
-    def take(self) -> tuple[bool, float, int, int | None]:
-        """(paused, rate, steps, seek) -- steps and seek are consumed."""
-        with self._lock:
-            steps, seek = self.steps, self.seek_ns
-            self.steps, self.seek_ns = 0, None
-            return self.paused, self.rate, steps, seek
 
 
 class Controls:

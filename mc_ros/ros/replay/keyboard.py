@@ -2,8 +2,8 @@
 
 * space: pause / resume;
 * right arrow: publish the next message (while paused);
-* up / down arrow: rate + / - :data:`~mc_ros.ros.replay.controls.RATE_STEP` (not below
-  :data:`~mc_ros.ros.replay.controls.MIN_RATE`).
+* up / down arrow: rate + / - :data:`~mc_ros.ros.replay.transport.RATE_STEP` (not below
+  :data:`~mc_ros.ros.replay.transport.MIN_RATE`).
 
 Only when stdin is a terminal (and not ``--disable-keyboard-controls``): the terminal is put in
 non-canonical mode without echo while playing (Ctrl-C still signals) and restored at the end,
@@ -18,7 +18,7 @@ import sys
 import threading
 from typing import Any
 
-from mc_ros.ros.replay.controls import RATE_STEP, Transport
+from mc_ros.ros.replay.transport import RATE_STEP, Transport
 
 __all__ = ["KeyboardControls", "KEYS", "decode_keys"]
 
