@@ -376,7 +376,7 @@ def run_pair(
         rates = {k: (mon.count(f"/{k}/traction") - c0[k]) / dt for k in c0}
         d = mon.next_diag("/bench_node/sim_node")
         extra = {}
-        if fox is not None:
+        if fox is not None and reader is not None:  # (the reader exists with the node)
             df = mon.next_diag("/bench_fox/sim_node")
             extra = {
                 "cpu_fox": cpu["fox"],

@@ -33,6 +33,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import SetBool
 
 from mc_ros.bag.msgdefs import message_definition
+from mc_ros.util.cli import EXIT_INTERRUPTED
 
 pytestmark = pytest.mark.ros
 
@@ -206,7 +207,7 @@ def test_streams_parameters_services_through_foxglove(ros_env, probe, tmp_path):
     finally:
         if client is not None:
             client.close()
-        assert node.stop() == 0
+        assert node.stop() == EXIT_INTERRUPTED  # SIGINT: the clean stop, then 130
 
     # -- the change made through Foxglove is in the recording's /parameter_events -------------
     (bag,) = [p for p in tmp_path.iterdir() if p.is_dir()]
@@ -301,7 +302,7 @@ def test_slow_vanished_and_many_clients_never_cost_a_sample(ros_env, probe, tmp_
             s.close()
         for c in clients:
             c.close()
-        assert node.stop() == 0
+        assert node.stop() == EXIT_INTERRUPTED  # SIGINT: the clean stop, then 130
     dt = np.diff(np.array(stamps, dtype=np.int64))
     assert dt.min() == dt.max() == 5_000_000, "samples missing or out of order on DDS"
     (bag,) = [p for p in tmp_path.iterdir() if p.is_dir()]

@@ -22,6 +22,8 @@ from foxglove_harness import FoxgloveClient, data_of, listening_sockets
 from mcap.reader import make_reader
 from sim_node_harness import ChildProcess
 
+from mc_ros.util.cli import EXIT_INTERRUPTED
+
 pytestmark = pytest.mark.ros
 
 BAG = REPO_ROOT / "test" / "data" / "sim_node_session"
@@ -88,7 +90,7 @@ def test_foxglove_seek_play_at_2x_pause(ros_env):
     finally:
         if client is not None:
             client.close()
-        assert proc.stop() == 0
+        assert proc.stop() == EXIT_INTERRUPTED  # SIGINT: the clean stop, then 130
     # the messages of [middle, paused_at], in order, with their recorded stamps and bytes
     for topic, msgs in recorded.items():
         want = [(t, d) for t, d in msgs if middle <= t <= paused_at]
@@ -172,7 +174,8 @@ def test_keyboard_space_right_arrow_up_on_a_terminal(ros_env):
         except OSError:
             pass
         os.close(master)
-    assert rc == 0, tail
+    # paused when stopped: SIGINT, the clean stop, then 130
+    assert rc == (0 if "finished: published" in tail else EXIT_INTERRUPTED), tail
     assert "interrupted: published" in tail or "finished: published" in tail
 
 

@@ -123,8 +123,12 @@ class _Run:
     values: dict[str, float | None]
 
 
-def _one_run(p: Params, seed: int, n: int, dt: float, rule, budget_s: float) -> _Run | None:
-    """One kernel run of ``n`` samples analysed as a recording; None if out of budget."""
+def _one_run(
+    p: Params, seed: int, n: int, dt: float, rule, budget_s: float, keep: dict | None = None
+) -> _Run | None:
+    """One kernel run of ``n`` samples analysed as a recording; None if out of budget.
+    ``keep``: filled with the run's analysed arrays (``t``, ``x_c``, ``traction``) and the
+    Welch spectrum of its x_c and traction (``f``, ``x_c_psd``, ``traction_psd``)."""
     from mc_ros.sim import StochasticSimulator
 
     sim = StochasticSimulator(p, seed=seed, sample_period=dt)
@@ -143,6 +147,32 @@ def _one_run(p: Params, seed: int, n: int, dt: float, rule, budget_s: float) -> 
     obs = observe(
         rec, b["start"], b["end"], b["parameters"], rule, transient_s=tr, last=len(bounds) == 1
     )
+    if keep is not None:
+        _keep_arrays(obs.data, dt, keep)
+    return run_of(obs, seed)
+
+
+def _keep_arrays(data: dict, dt: float, keep: dict) -> None:
+    """The report's share of a run: its analysed t, x_c, traction and their Welch spectra."""
+    from mc_ros.offline.analysis.signals import welch_psd
+
+    t = data.get("t")
+    if t is None or t.size < 16:
+        return
+    keep.update({k: data[k] for k in ("t", "x_c", "traction") if k in data})
+    for role in ("x_c", "traction"):
+        x = data.get(role)
+        if x is None or x.size != t.size:
+            continue
+        xx = x - np.polyval(np.polyfit(t - t[0], x, 1), t - t[0])
+        f, P, _ = welch_psd(xx, 1.0 / dt)
+        keep["f"] = f
+        keep[f"{role}_psd"] = P
+
+
+def run_of(obs, seed: int) -> _Run:
+    """One run's values (mean n_m, n_c, traction, slips per second) and class, from its
+    :class:`~mc_ros.offline.analysis.observe.Observation` (or a segment observed alike)."""
     values = {
         q: (obs.stats[q].mean if q in obs.stats else None) for q in ("n_m", "n_c", "traction")
     }
@@ -159,11 +189,13 @@ def predict_stochastic(
     runs: int = DEFAULT_RUNS,
     sample_period: float,
     recording_seed: int | None = None,
+    keep: list[dict] | None = None,
 ) -> dict:
     """The ``predicted_stochastic`` object of a segment (``seg``: a
     :class:`~mc_ros.offline.analysis.segments.Segment`) within ``share_s`` seconds of
     ``budget``. Raises :class:`~mc_ros.core.params.ParameterError` for parameters the kernel
-    cannot run (non-integral N_m or N_c)."""
+    cannot run (non-integral N_m or N_c). ``keep``: a list that receives, per finished run,
+    its arrays and spectra (for the report's figures; not in the JSON)."""
     p = Params.from_mapping(seg.parameters, ignore=())
     length = min(seg.end - seg.start, MAX_RUN_S)
     n = max(1, int(math.floor(length / sample_period + 1e-9)))
@@ -175,10 +207,13 @@ def predict_stochastic(
         left = min(budget.left, share_s - (time.monotonic() - t0))
         if left <= 0:
             break
-        r = _one_run(p, seed, n, sample_period, run_rule, left)
+        kept: dict | None = {} if keep is not None else None
+        r = _one_run(p, seed, n, sample_period, run_rule, left, kept)
         if r is None:
             break
         done.append(r)
+        if keep is not None and kept:
+            keep.append(kept)
     wall = time.monotonic() - t0
     out: dict[str, Any] = {
         "runs": len(seeds),
@@ -191,20 +226,26 @@ def predict_stochastic(
         "wall_time_s": wall,
         "budget_s": share_s,
     }
-    for q in QUANTITIES:
-        out[q] = _spread([r.values[q] for r in done])
-    classes: dict[str, int] = {}
-    for r in done:
-        key = str(r.cls) if r.cls is not None else "null"
-        classes[key] = classes.get(key, 0) + 1
-    out["classes"] = dict(sorted(classes.items(), key=lambda kv: -kv[1]))
-    out["majority_class"] = next(iter(out["classes"]), None)
+    out.update(summarise_runs(done))
     if not out["complete"]:
         budget.exhausted = True
         out["note"] = (
             f"budget ran out: {len(done)} of {len(seeds)} runs finished in "
             f"{wall:.2f} s (--ensemble-budget)"
         )
+    return out
+
+
+def summarise_runs(done: list[_Run]) -> dict[str, Any]:
+    """The ensemble's members of ``predicted_stochastic`` from its finished runs: the spread
+    of each of :data:`QUANTITIES`, ``classes`` (class -> runs) and ``majority_class``."""
+    out: dict[str, Any] = {q: _spread([r.values[q] for r in done]) for q in QUANTITIES}
+    classes: dict[str, int] = {}
+    for r in done:
+        key = str(r.cls) if r.cls is not None else "null"
+        classes[key] = classes.get(key, 0) + 1
+    out["classes"] = dict(sorted(classes.items(), key=lambda kv: -kv[1]))
+    out["majority_class"] = next(iter(out["classes"]), None)
     return out
 
 
@@ -265,7 +306,8 @@ def agreement_stochastic(seg, pred: dict | None) -> tuple[bool | None, dict]:
         return None, {"class": None, "frequency": None, "expected": expected, "note": why}
     obs = _observed_values(seg)
     compared = [q for q in QUANTITIES if obs[q] is not None and pred.get(q) and pred[q]["n"] >= 2]
-    level = 1 - FALSE_DISAGREEMENT / max(1, len(compared))
+    # Bonferroni over the quantities and the class check
+    level = 1 - FALSE_DISAGREEMENT / (len(compared) + 1)
     checks: dict[str, dict] = {}
     # a slip frequency is a count over the analysed time: not resolved finer than one slip
     counted = pred["duration_s"] - pred["transient_s"]
@@ -279,7 +321,8 @@ def agreement_stochastic(seg, pred: dict | None) -> tuple[bool | None, dict]:
             lo = max(lo, 0.0)
         ok = bool(lo - 1e-12 * abs(lo) <= value <= hi + 1e-12 * abs(hi))
         checks[q] = {"observed": value, "interval": [lo, hi], "ok": ok}
-    cls_ok = str(seg.observed_class) in pred["classes"]
+    class_p = class_p_value(str(seg.observed_class), pred["classes"])
+    cls_ok = class_p > 1 - level
     freq = checks.get("slip_frequency_hz", {}).get("ok")
     agrees = cls_ok and all(c["ok"] for c in checks.values())
     note = _note(seg, pred, cls_ok, checks, level)
@@ -288,9 +331,23 @@ def agreement_stochastic(seg, pred: dict | None) -> tuple[bool | None, dict]:
         "frequency": freq,
         "expected": expected,
         "quantities": checks,
+        "class_p_value": class_p,
+        "class_runs": pred["classes"].get(str(seg.observed_class), 0),
         "level": level,
         "note": note,
     }
+
+
+def class_p_value(observed: str, classes: dict[str, int]) -> float:
+    """Conformal p-value of the observed class among the runs' ``classes`` (class -> runs):
+    the recording and the n runs are exchangeable under the null, each scored by how many of
+    the n + 1 share its class; p = the fraction of the n + 1 scoring as low as the
+    recording. Exact for any class distribution; at least 1 / (n + 1)."""
+    counts = dict(classes)
+    counts[observed] = counts.get(observed, 0) + 1
+    total = sum(counts.values())
+    own = counts[observed]
+    return sum(c for c in counts.values() if c <= own) / total
 
 
 def _note(seg, pred: dict, cls_ok: bool, checks: dict, level: float) -> str:
@@ -304,6 +361,8 @@ def _note(seg, pred: dict, cls_ok: bool, checks: dict, level: float) -> str:
         else f"observed {cls}, but the {k} kernel runs gave "
         + ", ".join(f"{c} ({m})" for c, m in pred["classes"].items())
     )
+    if cls_ok and not got:
+        head += f" (an unseen class is not significant with {k} runs: p >= 1/{k + 1})"
     bad = [q for q, c in checks.items() if not c["ok"]]
     parts = []
     for q, c in checks.items():

@@ -62,6 +62,8 @@ class Segment:
     agreement_population: dict = field(default_factory=dict)
     #: the ensemble of the stochastic kernel at the segment's parameters, its agreement
     predicted_stochastic: dict | None = None
+    #: the ensemble's runs for the report (arrays and spectra; with keep_data only)
+    ensemble_runs: list[dict] = field(default_factory=list, repr=False)
     agrees_stochastic: bool | None = None
     agreement_stochastic: dict = field(default_factory=dict)
 
@@ -205,7 +207,9 @@ def analyze(
                 seg.observed_class, seg.stats, seg.predicted, rec.model, rule, seg.evidence
             )
             if budget is not None:
-                _stochastic(seg, rec, rule, budget, len(segments) - i, ensemble_runs, warnings)
+                _stochastic(
+                    seg, rec, rule, budget, len(segments) - i, ensemble_runs, warnings, keep_data
+                )
             else:
                 seg.agreement_stochastic = {
                     "class": None,
@@ -223,6 +227,7 @@ def analyze(
             }
         if not keep_data:
             seg.data = {}
+            seg.ensemble_runs = []
     a = Analysis(recording=rec, segments=segments, rule=rule, warnings=warnings)
     if budget is not None:
         a.ensemble = {
@@ -250,9 +255,11 @@ def _stochastic(
     left: int,
     runs: int,
     warnings: list[str],
+    keep_data: bool = False,
 ) -> None:
     """The segment's stochastic ensemble and its agreement, within its share of ``budget``
-    (what is left over the ``left`` segments still to do)."""
+    (what is left over the ``left`` segments still to do); ``keep_data``: keep its runs'
+    arrays and spectra in ``seg.ensemble_runs`` (the report's figures)."""
     from mc_ros.core.params import ParameterError
 
     t = seg.data.get("t")
@@ -280,6 +287,7 @@ def _stochastic(
             runs=runs,
             sample_period=dt,
             recording_seed=rec.seed,
+            keep=seg.ensemble_runs if keep_data else None,
         )
     except ParameterError as exc:
         seg.agreement_stochastic = {
@@ -297,10 +305,21 @@ def _stochastic(
 
 def _population_theory(seg: Segment, p: Params) -> None:
     """The segment's population-theory prediction and its agreement."""
-    seg.predicted_population, problem = _population.predict_population(p)
+    pred, problem = _population.predict_population(p)
+    seg.predicted_population = _population.attach_noise(seg, pred)
     seg.agrees_population, seg.agreement_population = _population.agreement_population(
         seg, seg.predicted_population, problem, seg.predicted_stochastic
     )
+
+
+def _transient_population(rec: Recording, p: Params, rule: Rule, predict_: bool) -> dict | None:
+    """The population prediction the automatic transient is taken from: for a recording of
+    the stochastic kernel or of an unknown source (the population model is the kernel's
+    large-N limit); None for a recording of the mean-field ODE (its own slowest rate
+    applies) or without predictions."""
+    if not predict_ or rec.model == "meanfield" or rule.transient != "auto":
+        return None
+    return _population.predict_population(p)[0]
 
 
 def _segments(
@@ -312,7 +331,7 @@ def _segments(
         p = Params.from_mapping(b["parameters"], ignore=())
         pred = predict(p, limit_cycle=False) if predict_ else None
         length = b["end"] - b["start"]
-        tr = transient_duration(rule, length, pred)
+        tr = transient_duration(rule, length, pred, _transient_population(rec, p, rule, predict_))
         last = i == len(bounds) - 1
         obs = observe(rec, b["start"], b["end"], b["parameters"], rule, transient_s=tr, last=last)
         cls, ev, n = obs.observed_class, obs.evidence, obs.samples

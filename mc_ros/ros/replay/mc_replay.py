@@ -23,9 +23,10 @@ Controls (:mod:`mc_ros.ros.replay.controls`): on a terminal the keyboard pauses,
 changes the rate; ``--foxglove`` serves the bag to the Foxglove app with its timeline's
 playback control (docs/foxglove.md).
 
-Exit status: 0 when played (also after Ctrl-C, or from a truncated file whose recoverable part
-was played), 2 for bad arguments or when nothing can be played (not a bag, no message, no
-installed type, empty selection, a ``--foxglove`` port that cannot be served), 1 for an
+Exit status: 0 when played (also after SIGTERM, or from a truncated file whose recoverable part
+was played), 130 after Ctrl-C (once the clean stop is done), 2 for bad arguments or when
+nothing can be played (not a bag, no message, no installed type, empty selection, a
+``--foxglove`` port that cannot be served), 1 for an
 unexpected ROS failure.
 """
 
@@ -38,7 +39,7 @@ import sys
 from mc_ros.ros.replay.controls import make_controls
 from mc_ros.ros.replay.plan import CLOCK_TOPIC, build_plan, load_qos_overrides, parse_remaps
 from mc_ros.ros.replay.player import PROG, Player, say
-from mc_ros.util.cli import console_main
+from mc_ros.util.cli import EXIT_INTERRUPTED, console_main
 from mc_ros.util.cli_types import OneLineParser, count, non_negative, positive
 from mc_ros.util.errors import McRosError
 
@@ -232,9 +233,9 @@ def main(args: list[str] | None = None) -> int:
     player = Player(plan, ns, ros_argv, controls=controls)
     try:
         return player.run()
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # a second Ctrl-C: given up at once
         say("interrupted")
-        return 0
+        return EXIT_INTERRUPTED
     except McRosError:  # bad input found while starting (ROS arguments): one line, status 2
         raise
     except Exception as exc:  # noqa: BLE001 - one line, not a traceback, for ROS failures
