@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -138,7 +139,11 @@ def test_server_channels_parameters_services_playback():
             client.close()
         server.close()
         server.close()  # idempotent
-    assert ("127.0.0.1", server.port) not in listening_sockets(os.getpid())
+    # the SDK's stop is asynchronous: the listening socket goes within moments, not at once
+    deadline = time.monotonic() + 10.0
+    while ("127.0.0.1", server.port) in listening_sockets(os.getpid()):
+        assert time.monotonic() < deadline, "the server still listens 10 s after close()"
+        time.sleep(0.05)
 
 
 def test_log_never_blocks_on_a_client_that_does_not_read():
