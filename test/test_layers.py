@@ -44,12 +44,14 @@ ROS_MSGS = (
 )
 ROS = ("rclpy", *ROS_MSGS)
 MCAP = ("mcap", "mcap_ros2", "rosbags")
+#: The Foxglove SDK (a WebSocket server): from the bag layer on (mc_ros.bag.foxglove).
+FOXGLOVE = ("foxglove",)
 
 #: layer -> third-party top-level packages it must not import (the layers below it inherit).
 FORBIDDEN_THIRD_PARTY: dict[str, tuple[str, ...]] = {
-    "util": (*ROS, "numba", *MCAP, "matplotlib"),
-    "core": (*ROS, "numba", *MCAP, "matplotlib"),
-    "sim": (*ROS, *MCAP, "matplotlib"),
+    "util": (*ROS, "numba", *MCAP, *FOXGLOVE, "matplotlib"),
+    "core": (*ROS, "numba", *MCAP, *FOXGLOVE, "matplotlib"),
+    "sim": (*ROS, *MCAP, *FOXGLOVE, "matplotlib"),
     "bag": (*ROS, "matplotlib"),
     "offline": ROS,
     "ros": (),
@@ -445,9 +447,10 @@ def test_no_private_names_imported_across_modules():
 
 #: module -> top-level packages it must not load (transitively) when imported. The layer's
 #: rule, plus start-up promises: mc_stability / mc_phase_diagram never load numba or mcap,
-#: and mc_replay loads rclpy only once playing starts (argument and bag errors need no ROS).
+#: and mc_replay loads rclpy only once playing starts (argument and bag errors need no ROS),
+#: the Foxglove SDK only with --foxglove.
 RUNTIME_EXTRA: dict[str, tuple[str, ...]] = {
-    "mc_ros": ("numpy", "scipy", "numba", "matplotlib", "dask", "mcap", *ROS)
+    "mc_ros": ("numpy", "scipy", "numba", "matplotlib", "dask", "mcap", *FOXGLOVE, *ROS)
     + tuple(f"mc_ros.{layer}" for layer in LAYERS),
     "mc_ros.core": (),
     "mc_ros.core.params": (),
@@ -463,7 +466,8 @@ RUNTIME_EXTRA: dict[str, tuple[str, ...]] = {
     "mc_ros.offline.analysis": (),
     "mc_ros.offline.mc_analyze": (),
     "mc_ros.offline.session": (),
-    "mc_ros.ros.replay": ("rclpy",),
+    "mc_ros.ros.replay": ("rclpy", "foxglove"),
+    "mc_ros.bag.foxglove": (),
 }
 
 

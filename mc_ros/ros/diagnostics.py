@@ -22,6 +22,7 @@ import sys
 import time
 import warnings
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.impl.rcutils_logger import RcutilsLogger
@@ -37,6 +38,9 @@ from mc_ros.ros.budget import PublishBudget
 from mc_ros.ros.recording import NodeRecorder
 from mc_ros.sim import Simulator
 from mc_ros.sim.pacing import Pacer
+
+if TYPE_CHECKING:
+    from mc_ros.ros.foxglove_bridge import FoxgloveBridge
 
 __all__ = [
     "DIAGNOSTICS_PERIOD",
@@ -268,7 +272,9 @@ class NodeDiagnostics:
     ``node``: the rclpy node (its name, logger, clock and graph); ``publisher``: of
     /diagnostics; ``model``, ``publish_rate`` [Hz], ``tick_budget_s`` [s]: fixed settings; the
     node's ``sim``, ``pacer``, ``encoder``, ``output`` (publishing budget), ``recorder`` and
-    ``predictions``, read each period; ``tick_jitter``: the node's list of tick jitters [s]."""
+    ``predictions``, read each period; ``tick_jitter``: the node's list of tick jitters [s];
+    ``foxglove``: the node's Foxglove server (None when off): its values join the table and
+    each status goes to its clients too."""
 
     def __init__(
         self,
@@ -285,6 +291,7 @@ class NodeDiagnostics:
         recorder: NodeRecorder,
         predictions: Predictions,
         tick_jitter: list[float],
+        foxglove: FoxgloveBridge | None = None,
     ):
         self._node = node
         self._pub = publisher
@@ -298,6 +305,7 @@ class NodeDiagnostics:
         self._recorder = recorder
         self._predictions = predictions
         self._tick_jitter = tick_jitter
+        self._foxglove = foxglove
         self._last_overruns = 0
         self._last_capped = 0
         self._last_budget_exceeded = 0
@@ -341,6 +349,7 @@ class NodeDiagnostics:
             "duplicate_nodes": str(self.duplicates),
             "simulation_error": run.simulation_error,
             "output_capped": str(self._output.capped),
+            **(self._foxglove.diagnostics_values() if self._foxglove is not None else {}),
         }
 
     def check_duplicates(self) -> None:
@@ -411,8 +420,12 @@ class NodeDiagnostics:
         msg = DiagnosticArray(status=[entry])
         msg.header.stamp = node.get_clock().now().to_msg()
         self._pub.publish(msg)
-        if self._recorder.active:
-            self._recorder.write_diagnostics(
-                bytes(serialize_message(msg)),
-                self._encoder.stamp(run.samples) if run.samples else t0_ns,
-            )
+        if self._recorder.active or self._foxglove is not None:
+            data = bytes(serialize_message(msg))
+            if self._recorder.active:
+                self._recorder.write_diagnostics(
+                    data, self._encoder.stamp(run.samples) if run.samples else t0_ns
+                )
+            if self._foxglove is not None:
+                stamp = msg.header.stamp
+                self._foxglove.publish_diagnostics(data, stamp.sec * 10**9 + stamp.nanosec)

@@ -39,7 +39,7 @@ from std_srvs.srv import SetBool, Trigger
 from mc_ros.bag import StreamEncoder, cdr
 from mc_ros.bag.streams import FLOAT64_TOPICS, NODE_NAME, TRACTION_TOPIC, stream_qos_depth
 from mc_ros.core.params import PARAM_SPECS, ParameterError, Params
-from mc_ros.ros import diagnostics
+from mc_ros.ros import diagnostics, foxglove_bridge
 from mc_ros.ros.budget import PublishBudget
 from mc_ros.ros.diagnostics import NodeDiagnostics, Predictions, RunState
 from mc_ros.ros.lifecycle import StopRequest, exit_status, ros_process
@@ -131,8 +131,16 @@ class SimNode(ExplainingNode):
 
         # ---- services ----------------------------------------------------------------------------
         srv_qos = QoSProfile(depth=SERVICE_QUEUE_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_service(Trigger, "~/reset", self._on_reset, qos_profile=srv_qos)
-        self.create_service(SetBool, "~/pause", self._on_pause, qos_profile=srv_qos)
+        reset = self.create_service(Trigger, "~/reset", self._on_reset, qos_profile=srv_qos)
+        pause = self.create_service(SetBool, "~/pause", self._on_pause, qos_profile=srv_qos)
+
+        # ---- Foxglove (mc_ros.ros.foxglove_bridge; None unless -p foxglove:=true) ---------------
+        self.foxglove = foxglove_bridge.start(
+            self,
+            {**self._pubs, "/diagnostics": diag_pub},
+            services=(reset, pause),
+            publish_rate=rate,
+        )
 
         # ---- the run: stamps, pacing, budgets; recording and diagnostics -------------------------
         self._k = 0  # global sample index of the last published sample (stamps continue)
@@ -173,6 +181,7 @@ class SimNode(ExplainingNode):
             recorder=self.recorder,
             predictions=self.predictions,
             tick_jitter=self._tick_jitter,
+            foxglove=self.foxglove,
         )
         if gate.real_time_factor != 1.0:
             self._ensure_clock_pub()
@@ -355,6 +364,8 @@ class SimNode(ExplainingNode):
             publish = self._pubs[name].publish
             for data in datas:
                 publish(data)
+        if self.foxglove is not None:
+            self.foxglove.publish_batch(batch)
         self.recorder.write_batch(batch)
         if self._clock_pub is not None:  # once the factor was != 1, stamps are simulated time
             data = cdr.clock(batch.stamps[-1])
@@ -404,6 +415,8 @@ class SimNode(ExplainingNode):
     # =========================================================================================
     def shutdown(self) -> None:
         """Finish the recording and the population analysis thread (idempotent)."""
+        if self.foxglove is not None:
+            self.foxglove.close()
         self.recorder.stop()
         self.predictions.close()
 
@@ -414,7 +427,8 @@ The mc_ros real-time simulation node. Topics (relative): n_m, n_c, x_c, y,
 substrate_displacement (std_msgs/Float64), traction (geometry_msgs/WrenchStamped),
 /diagnostics; services ~/reset (std_srvs/Trigger), ~/pause (std_srvs/SetBool).
 Parameters (SI units): model, seed, publish_rate, tick_rate, real_time_factor, frame_id,
-record, record_dir and the model parameters {names}. See docs/node.md.
+record, record_dir, foxglove, foxglove_port, foxglove_address and the model
+parameters {names}. See docs/node.md.
 """
 
 

@@ -3,6 +3,7 @@
     mc_replay PATH [--rate R] [--loop] [--start-offset S] [--topics T [T ...]]
               [--remap FROM:=TO ...] [--qos-profile-overrides-path FILE] [--delay S]
               [--wait-for-subscribers N] [--clock [HZ]] [--progress-period S] [--quiet]
+              [--foxglove [PORT]] [--disable-keyboard-controls] [--start-paused]
               [--ros-args ...]
 
 Also ``python -m mc_ros.ros.replay`` and ``ros2 run mc_ros
@@ -18,9 +19,14 @@ topic had several publishers), except that reliable volatile topics get ``keep_a
 lagging reliable subscriber makes publishing block (and the player says so) instead of losing
 messages; ``--qos-profile-overrides-path`` overrides per topic. See docs/replay.md.
 
+Controls (:mod:`mc_ros.ros.replay.controls`): on a terminal the keyboard pauses, steps and
+changes the rate; ``--foxglove`` serves the bag to the Foxglove app with its timeline's
+playback control (docs/foxglove.md).
+
 Exit status: 0 when played (also after SIGTERM, or from a truncated file whose recoverable part
 was played), 130 after Ctrl-C (once the clean stop is done), 2 for bad arguments or when
-nothing can be played (not a bag, no message, no installed type, empty selection), 1 for an
+nothing can be played (not a bag, no message, no installed type, empty selection, a
+``--foxglove`` port that cannot be served), 1 for an
 unexpected ROS failure.
 """
 
@@ -30,14 +36,26 @@ import argparse
 import os
 import sys
 
+from mc_ros.ros.replay.controls import make_controls
 from mc_ros.ros.replay.plan import CLOCK_TOPIC, build_plan, load_qos_overrides, parse_remaps
 from mc_ros.ros.replay.player import PROG, Player, say
 from mc_ros.util.cli import EXIT_INTERRUPTED, console_main
 from mc_ros.util.cli_types import OneLineParser, count, non_negative, positive
+from mc_ros.util.errors import McRosError
 
-__all__ = ["main", "make_parser", "DEFAULT_CLOCK_HZ"]
+__all__ = ["main", "make_parser", "DEFAULT_CLOCK_HZ", "DEFAULT_FOXGLOVE_PORT"]
 
 DEFAULT_CLOCK_HZ = 40.0
+#: ``--foxglove`` without a port.
+DEFAULT_FOXGLOVE_PORT = 8765
+
+
+def _port(text: str) -> int:
+    """A TCP port, 0 to 65535 (0: any free port)."""
+    port = count("PORT")(text)
+    if port > 65535:
+        raise argparse.ArgumentTypeError(f"PORT must be <= 65535, got {port}")
+    return port
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -123,7 +141,34 @@ def make_parser() -> argparse.ArgumentParser:
         "otherwise; 0: only the final line)",
     )
     ap.add_argument("-q", "--quiet", action="store_true", help="do not list the topics")
+    # -- playback controls (mc_ros.ros.replay.controls) --
+    ap.add_argument(
+        "--foxglove",
+        type=_port,
+        nargs="?",
+        const=DEFAULT_FOXGLOVE_PORT,
+        default=None,
+        metavar="PORT",
+        help="serve the bag to Foxglove on ws://127.0.0.1:PORT (default "
+        f"{DEFAULT_FOXGLOVE_PORT}) with playback control from its timeline; the player "
+        "then waits at the end until Ctrl-C",
+    )
+    ap.add_argument(
+        "--disable-keyboard-controls",
+        action="store_true",
+        help="no keyboard controls (on a terminal: space pause/resume, right arrow next "
+        "message while paused, up/down rate +/- 0.1)",
+    )
+    ap.add_argument("--start-paused", action="store_true", help="start paused")
     return ap
+
+
+#: Options whose value may be left out: a following token that is not such a number (the
+#: bag's path, ``--clock BAG``, ``--foxglove BAG``) is not taken as their value.
+_OPTIONAL_VALUES: dict[str, tuple[type, float]] = {
+    "--clock": (float, DEFAULT_CLOCK_HZ),
+    "--foxglove": (int, DEFAULT_FOXGLOVE_PORT),
+}
 
 
 def _split_argv(argv: list[str]) -> tuple[list[str], list[str]]:
@@ -136,12 +181,12 @@ def _split_argv(argv: list[str]) -> tuple[list[str], list[str]]:
     out = []
     for j, tok in enumerate(ours):  # `--clock PATH` means --clock at the default rate
         out.append(tok)
-        if tok == "--clock" and j + 1 < len(ours):
-            nxt = ours[j + 1]
+        if tok in _OPTIONAL_VALUES and j + 1 < len(ours):
+            number, default = _OPTIONAL_VALUES[tok]
             try:
-                float(nxt)
+                number(ours[j + 1])
             except ValueError:
-                out[-1] = f"--clock={DEFAULT_CLOCK_HZ:g}"
+                out[-1] = f"{tok}={default:g}"
     return out, ros
 
 
@@ -182,14 +227,22 @@ def main(args: list[str] | None = None) -> int:
             f"playing what could be recovered: {rec.messages} messages; "
             f"{rec.bytes_lost} bytes at the end of the file are lost"
         )
-    player = Player(plan, ns, ros_argv)
+    controls = make_controls(ns)
+    if controls is not None:  # a --foxglove port that cannot be served: before ROS starts
+        controls.serve(plan)
+    player = Player(plan, ns, ros_argv, controls=controls)
     try:
         return player.run()
     except KeyboardInterrupt:  # a second Ctrl-C: given up at once
         say("interrupted")
         return EXIT_INTERRUPTED
+    except McRosError:  # bad input found while starting (ROS arguments): one line, status 2
+        raise
     except Exception as exc:  # noqa: BLE001 - one line, not a traceback, for ROS failures
         if os.environ.get("MC_REPLAY_DEBUG"):
             raise
         say(f"error: {type(exc).__name__}: {exc}".replace("\n", " "))
         return 1
+    finally:
+        if controls is not None:
+            controls.close()
