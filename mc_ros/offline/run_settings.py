@@ -81,8 +81,8 @@ def add_run_options(ap: argparse.ArgumentParser) -> None:
         type=positive("max step"),
         default=DEFAULT_MAX_STEP,
         metavar="S",
-        help="stochastic accuracy setting: longest time the rates are "
-        f"held constant [s] (default {DEFAULT_MAX_STEP:g})",
+        help="stochastic kernel: horizon of its rate bound, a speed setting only "
+        f"(exact for any value) [s] (default {DEFAULT_MAX_STEP:g})",
     )
     ap.add_argument(
         "--law",

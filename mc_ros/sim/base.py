@@ -5,10 +5,11 @@ Two classes implement :class:`Simulator`; the ROS node and ``mc_simulate`` use n
 ``StochasticSimulator(params, seed=0, sample_period=0.005, max_step=2e-4, clamped=False,
 initial="free")`` (:mod:`mc_ros.sim.stochastic`)
     The paper's per-molecule stochastic model (numba kernel :mod:`mc_ros.sim.kernel`, algorithm
-    in docs/kernel.md). ``max_step`` [s] is the accuracy setting: the longest time the
-    extension-dependent rates are held constant. ``clamped=True`` pins the filament (no
-    motion, no thermal noise; for exact-statistics checks). ``initial="bound"`` starts with every
-    clutch attached at zero extension instead of everything free.
+    in docs/kernel.md: event-driven and exact). ``max_step`` [s] is the horizon of the kernel's
+    rate bound (a speed setting; every value simulates the same model). ``clamped=True`` pins
+    the filament (no motion, no thermal noise; for exact-statistics checks).
+    ``initial="bound"`` starts with every clutch attached at zero extension instead of
+    everything free.
 
 ``MeanFieldSimulator(params, seed=0, sample_period=0.005, law="linear", rtol=1e-6, atol=1e-9,
 initial="fixed_point")`` (:mod:`mc_ros.sim.meanfield`)

@@ -77,10 +77,14 @@ from mc_ros.sim.layout import (
     FST_INT_F_MOTOR,
     FST_TIME,
     FST_TIME_NO_CLUTCH,
+    FST_WIN_LEFT,
+    FST_WIN_X,
+    FST_WIN_Z,
     FST_X,
     FST_X_OFFSET,
     FST_Z,
     IST,
+    IST_BOUND_EXCEEDED,
     IST_CLIPPED,
     IST_CLUTCH_ATTACH,
     IST_CLUTCH_DETACH,
@@ -138,7 +142,13 @@ _N_IST = len(IST)
 _N_FST = len(FST)
 _REBASE = 1.0e-7  # [m]
 _G_CAP = math.exp(EXP_CAP)
-_Q_LIMIT = 600.0  # |c b| above which anchor factors would overflow: use exp directly
+#: Width of the filament window of a rate bound in standard deviations of the thermal
+#: displacement over its horizon: the filament leaves it with probability < 3e-15 per window.
+Z_SIGMA = 8.0
+#: exp(k / _EXP_TABLE_RES) (rounded up by 1e-12) for k = 0 .. EXP_CAP * _EXP_TABLE_RES + 2:
+#: upper bounds of the load factors for the rate bounds without an exponential
+_EXP_TABLE_RES = 16.0
+_EXP_TABLE = np.exp(np.arange(int(EXP_CAP * _EXP_TABLE_RES) + 3) / _EXP_TABLE_RES) * (1.0 + 1e-12)
 
 
 def pack_params(p, max_step: float, clamped: bool = False) -> np.ndarray:
@@ -173,72 +183,57 @@ def new_state(N_m: int, N_c: int, clutches_bound: bool = False):
 
 
 @njit(cache=True, inline="always")
-def _anchor_factors(b, c, qp, qn, i):
-    """qp[i] = exp(-c b), qn[i] = exp(c b): exp(c|X - b|) = exp(+-c X) * q. Sentinel -1 if huge."""
-    z = c * b
-    if abs(z) > _Q_LIMIT:
-        qp[i] = -1.0
-        qn[i] = -1.0
-    else:
-        qp[i] = math.exp(-z)
-        qn[i] = math.exp(z)
+def _exp_up(e):
+    """An upper bound of exp(e) for 0 <= e <= EXP_CAP within a factor exp(1/16) (table)."""
+    return _EXP_TABLE[int(e * _EXP_TABLE_RES) + 1]
 
 
 @njit(cache=True, inline="always")
-def _load_factor(y, c, ep, en, qp, qn, i):
-    """exp(min(c |y|, EXP_CAP)) for y = X - b[i], from the anchor factors; also a clip flag."""
-    q = qp[i]
-    if q < 0.0:
-        e = c * abs(y)
-        if e > EXP_CAP:
-            return _G_CAP, 1
-        return math.exp(e), 0
-    # exp(c|y|) = max(exp(c y), exp(-c y)): branch-free on the sign of y
-    g = max(ep * q, en * qn[i])
-    if g > _G_CAP:
-        return _G_CAP, 1
-    return g, 0
+def _exponent(c, ext):
+    """min(c |ext|, EXP_CAP) (NaN, e.g. inf * 0 for a subnormal force scale: EXP_CAP) and
+    whether it was clipped."""
+    e = c * abs(ext)
+    if e < EXP_CAP:
+        return e, 0
+    return EXP_CAP, 1
+
+
+@njit(cache=True, inline="always")
+def _pick(cum, n, w):
+    """The first index i < n with w < cum[i] (cum increasing; always some index < n, also for
+    a NaN w): a branch-free count for a few molecules, a bisection for many."""
+    if n <= 64:
+        i = 0
+        for k in range(n - 1):
+            i += cum[k] <= w
+        return i
+    lo = 0
+    hi = n - 1
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if w < cum[mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
 
 
 @njit(cache=True)
-def run_segments(
-    rng,
-    par,
-    bm,
-    ac,
-    ist,
-    fst,
-    seg,
-    rec,
-    out,
-    rate_d,
-    rate_s,
-    rate_c,
-    qp_m,
-    qn_m,
-    qp_c,
-    qn_c,
-    max_stops,
-):
-    """Simulate consecutive segments of durations ``seg`` [s].
+def run_segments(rng, par, bm, ac, ist, fst, seg, rec, out, cum_m, max_stops):
+    """Simulate consecutive segments of durations ``seg`` [s] (event-driven, exact).
 
     At the end of segment s with ``rec[s]`` true, a sample row (columns :data:`OUT`) is written
-    to the next row of ``out``. ``rate_d``, ``rate_s``, ``qp_m``, ``qn_m`` (size >= N_m) and
-    ``rate_c``, ``qp_c``, ``qn_c`` (size >= N_c) are scratch arrays. State arrays are updated in
-    place.
+    to the next row of ``out``. ``cum_m`` (size >= N_m) is scratch (the motors'
+    cumulative load-factor bounds). State arrays are updated in place.
 
-    ``max_stops`` > 0 bounds the work of the call: after that many stops (events or max_step
-    moves) it returns early, mid-segment, with the time still to simulate in that segment
-    written back to ``seg[s]``; calling again with ``seg[s:]`` continues the same trajectory
-    bit for bit (the random stream and every state variable carry over). ``max_stops`` <= 0:
-    no bound.
+    ``max_stops`` > 0 bounds the work of the call: after that many kernel steps (event
+    candidates, accepted or thinned, and horizon ends) it returns early, mid-segment, with the
+    time still to simulate in that segment written back to ``seg[s]``; calling again with
+    ``seg[s:]`` continues the same trajectory bit for bit (the random stream, every state
+    variable and the current rate bound carry over). ``max_stops`` <= 0: no bound.
 
     Returns ``(rows written, s)``: s = -1 when every segment was completed, else the index of
     the interrupted segment.
-
-    The load factors exp(c |X - b|) are evaluated as exp(+-c X) * exp(-+c b): two exponentials
-    per stop instead of one per molecule (the anchor factors are computed exactly from the
-    anchors at attachment, at each step, at the start of the call and after each re-base).
     """
     v_u = par[PAR_V_U]
     v_b = par[PAR_V_B]
@@ -254,7 +249,7 @@ def run_segments(
     Gamma = par[PAR_GAMMA]
     kBT = par[PAR_KBT]
     sigma = par[PAR_SIGMA]
-    max_step = par[PAR_MAX_STEP]
+    horizon = par[PAR_MAX_STEP]
     clamped = par[PAR_CLAMPED] != 0.0
     k_s = par[PAR_K_S]
     compliant = par[PAR_COMPLIANT] != 0.0
@@ -262,12 +257,18 @@ def run_segments(
     c_m = kappa_m / f_d
     c_c = kappa_c / F_b
     diff = math.sqrt(2.0 * kBT / Gamma)
+    sqrt_horizon = math.sqrt(horizon)
     # step rates [1/s]; a subnormal sigma or f_s (allowed: any positive value) must not
     # divide by an underflowed zero or give inf * 0 = NaN, so the rates are kept finite
     fwd0 = min(v_u / sigma, RATE_MAX)
-    back = -min(v_b / sigma, RATE_MAX)
+    back = min(v_b / sigma, RATE_MAX)
+    s_max = max(fwd0, back)  # bound of any motor's step rate
     stall = sigma * f_s
     slope = v_u / stall if stall > 0.0 else math.inf
+    inv_gamma = 1.0 / Gamma
+    inv_s_max = 1.0 / s_max if s_max > 0.0 else 0.0
+    inv_omega_d0 = 1.0 / omega_d0
+    inv_k_off = 1.0 / k_off if k_off > 0.0 else 0.0
 
     n_m = ist[IST_N_M]
     n_c = ist[IST_N_C]
@@ -275,7 +276,10 @@ def run_segments(
     N_c = ist[IST_N_C_TOTAL]
     X = fst[FST_X]
     Z = fst[FST_Z]  # clutch frame: x_j = Z - ac[j]; rigid substrate: Z moves with X
-    # re-base threshold: |X| <= 100 nm and |c X| <= 50 for both load factors (no overflow)
+    win_left = fst[FST_WIN_LEFT]  # the current rate bound: time left of its horizon [s] ...
+    X_w = fst[FST_WIN_X]  # ... and the filament and clutch frame where it started
+    Z_w = fst[FST_WIN_Z]
+    # re-base threshold: |X| <= 100 nm and |c X| <= 50 for both load factors
     rebase = _REBASE
     if c_m * rebase > EXP_CAP:
         rebase = EXP_CAP / c_m
@@ -286,14 +290,12 @@ def run_segments(
             bm[i] -= X
         fst[FST_X_OFFSET] += X
         X = 0.0
+        win_left = 0.0
     if abs(Z) > rebase:
         for j in range(n_c):
             ac[j] -= Z
         Z = 0.0
-    for i in range(n_m):
-        _anchor_factors(bm[i], c_m, qp_m, qn_m, i)
-    for j in range(n_c):
-        _anchor_factors(ac[j], c_c, qp_c, qn_c, j)
+        win_left = 0.0
 
     c_ma = 0
     c_md = 0
@@ -303,10 +305,34 @@ def run_segments(
     c_cd = 0
     c_clip = 0
     c_stop = 0
+    c_exceed = 0
     int_fm = 0.0
     int_fc = 0.0
     t_noc = 0.0
     t_tot = 0.0
+
+    # quantities of the attached set and the rate bound, recomputed after any change (dirty)
+    dirty = True
+    c_dirty = True
+    lo_a = 0.0
+    hi_a = 0.0
+    inv_lam = 0.0
+    b_c = 0.0
+    s_b = 0.0
+    s_a = 0.0
+    rho = 1.0
+    stiff = 0.0
+    th = 0.0
+    kt = 0.0
+    i_st = 0.0
+    r_ma = 0.0
+    r_ca = 0.0
+    lam_s = 0.0
+    lam_d = 0.0
+    lam_c = 0.0
+    lam = 0.0
+    f_m = 0.0
+    f_c = 0.0
 
     irow = 0
     s_stop = -1
@@ -318,78 +344,97 @@ def run_segments(
                 s_stop = s
                 break
             c_stop += 1
-            # ---- rates at the current extensions (frozen until the next stop) ----------
-            r_md = 0.0
-            r_ms = 0.0
-            sy = 0.0
-            if n_m > 0:
-                ep = math.exp(c_m * X)
-                en = 1.0 / ep
-                for i in range(n_m):
-                    y = X - bm[i]
-                    sy += y
-                    g, cl = _load_factor(y, c_m, ep, en, qp_m, qn_m, i)
-                    c_clip += cl
-                    d = omega_d0 * g
-                    rate_d[i] = d
-                    r_md += d
-                    f = kappa_m * y
-                    if f > f_s:
-                        r = back
-                    elif f > 0.0:
-                        r = fwd0 - slope * f if stall > 0.0 else fwd0 * (1.0 - f / f_s)
-                    else:
-                        r = fwd0
-                    rate_s[i] = r
-                    r_ms += abs(r)
-            r_cd = 0.0
-            sx = 0.0
-            if n_c > 0:
-                ep = math.exp(c_c * Z)
-                en = 1.0 / ep
+            if c_dirty:
+                # ---- the attached clutches changed (or a new frame): sum and extremes -------
+                s_a = 0.0
+                lo_a = math.inf
+                hi_a = -math.inf
                 for j in range(n_c):
-                    x = Z - ac[j]
-                    sx += x
-                    g, cl = _load_factor(x, c_c, ep, en, qp_c, qn_c, j)
-                    c_clip += cl
-                    k = k_off * g
-                    rate_c[j] = k
-                    r_cd += k
-            r_ma = omega_a * (N_m - n_m)
-            r_ca = k_on * (N_c - n_c)
-            total = r_ma + r_md + r_ms + r_ca + r_cd
+                    a = ac[j]
+                    s_a += a
+                    lo_a = min(lo_a, a)
+                    hi_a = max(hi_a, a)
+                # compliant substrate: the clutches in series with k_s, K_eff = n_c kappa_c rho
+                # with rho = k_s / (k_s + n_c kappa_c), and each extension moves by rho dX
+                rho = k_s / (k_s + kappa_c * n_c) if compliant else 1.0
+                r_ca = min(k_on * (N_c - n_c), RATE_MAX)
+                c_dirty = False
+            if dirty:
+                # ---- the filament's OU constants and the attachment rate -------------------
+                stiff = kappa_m * n_m + kappa_c * n_c * rho
+                th = stiff * inv_gamma
+                if stiff > 0.0:
+                    i_st = 1.0 / stiff
+                    kt = kBT * i_st
+                r_ma = min(omega_a * (N_m - n_m), RATE_MAX)
+                # ---- the rate bound over the horizon h from (X_w, Z_w) ---------------------
+                # dX = (F_w - K (X - X_w)) / Gamma ds + diff dW; if sup |diff W| <= w on
+                # [0, h], sup |X - X_w| <= R = (h |F_w| / Gamma + w) / (1 - K h / Gamma)
+                # (K h / Gamma <= 1/2). w = Z_SIGMA diff sqrt(h) is exceeded with probability
+                # <= 2 erfc(Z_SIGMA / sqrt 2) < 3e-15 (reflection principle).
+                new = win_left <= 0.0
+                if new:
+                    X_w = X
+                    Z_w = Z
+                h = horizon
+                sq = sqrt_horizon
+                if th * h > 0.5:
+                    h = 0.5 / th
+                    sq = math.sqrt(h)
+                ok = h >= horizon * 1e-6
+                if new:
+                    win_left = h if ok else horizon
+                s_b = 0.0
+                for i in range(n_m):
+                    s_b += bm[i]
+                R = 0.0
+                if ok and not clamped:
+                    f_w = -kappa_m * (n_m * X_w - s_b) - kappa_c * (n_c * Z_w - s_a)
+                    R = (h * abs(f_w) * inv_gamma + Z_SIGMA * diff * sq) / (1.0 - th * h)
+                    ok = R < math.inf
+                # per motor: exp(c |X - b_i|) <= exp(c (|X_w - b_i| + R)) while |X - X_w| <= R
+                g = 0.0
+                for i in range(n_m):
+                    e = EXP_CAP
+                    if ok:
+                        e, cl = _exponent(c_m, abs(X_w - bm[i]) + R)
+                    g += _exp_up(e)
+                    cum_m[i] = g
+                lam_d = min(omega_d0 * g, RATE_MAX)
+                b_c = 0.0
+                if n_c > 0:
+                    e = EXP_CAP
+                    if ok:
+                        Rz = rho * R
+                        e, cl = _exponent(c_c, max(Z_w + Rz - lo_a, hi_a - Z_w + Rz))
+                    b_c = min(k_off * _exp_up(e), RATE_MAX)
+                lam_c = n_c * b_c
+                lam_s = n_m * s_max
+                lam = r_ma + lam_s + lam_d + r_ca + lam_c
+                inv_lam = 1.0 / lam if lam > 0.0 else 0.0
+                f_m = -kappa_m * (n_m * X - s_b)
+                f_c = -kappa_c * (n_c * Z - s_a)
+                dirty = False
 
             dt = remaining
-            if max_step < dt:
-                dt = max_step
+            if win_left < dt:
+                dt = win_left
             fire = False
-            if total > 0.0:
-                tau = rng.standard_exponential() / total
+            if lam > 0.0:
+                tau = rng.standard_exponential() * inv_lam
                 if tau < dt:
                     dt = tau
                     fire = True
 
-            # ---- exact Ornstein-Uhlenbeck move of the filament over dt -----------------
-            f_m = -kappa_m * sy
-            f_c = -kappa_c * sx
-            int_fm += f_m * dt
-            int_fc += f_c * dt
+            # ---- exact Ornstein-Uhlenbeck move of the filament over dt ---------------------
             if n_c == 0:
                 t_noc += dt
             t_tot += dt
             if not clamped:
-                # compliant substrate: the clutches in series with k_s, K_eff = n_c kappa_c rho
-                # with rho = k_s / (k_s + n_c kappa_c), and each extension moves by rho dX
-                if compliant:
-                    rho = k_s / (k_s + kappa_c * n_c)
-                    stiff = kappa_m * n_m + kappa_c * n_c * rho
-                else:
-                    rho = 1.0
-                    stiff = kappa_m * n_m + kappa_c * n_c
                 xi = rng.standard_normal()
                 if stiff > 0.0:
-                    oma = -math.expm1(-stiff * dt / Gamma)  # 1 - a
-                    dX = (f_m + f_c) / stiff * oma + math.sqrt(kBT / stiff * oma * (2.0 - oma)) * xi
+                    oma = -math.expm1(-th * dt)  # 1 - a
+                    dX = (f_m + f_c) * i_st * oma + math.sqrt(kt * oma * (2.0 - oma)) * xi
                 else:
                     dX = diff * math.sqrt(dt) * xi
                 X += dX
@@ -397,93 +442,134 @@ def run_segments(
                     Z += rho * dX
                 else:
                     Z += dX
-
-            if fire:
-                remaining -= dt
-            elif dt == remaining:
-                remaining = 0.0
+                f_m1 = -kappa_m * (n_m * X - s_b)
+                f_c1 = -kappa_c * (n_c * Z - s_a)
+                int_fm += 0.5 * (f_m + f_m1) * dt  # force integrals: trapezoid over the move
+                int_fc += 0.5 * (f_c + f_c1) * dt
+                f_m = f_m1
+                f_c = f_c1
             else:
-                remaining -= dt
+                int_fm += f_m * dt
+                int_fc += f_c * dt
 
-            # ---- the event ----------------------------------------------------------------
             if fire:
-                u = rng.random() * total
+                remaining -= dt
+                win_left -= dt
+            else:
+                if dt == remaining:
+                    remaining = 0.0
+                else:
+                    remaining -= dt
+                if dt == win_left:
+                    win_left = 0.0
+                    dirty = True  # horizon over: a new bound
+                else:
+                    win_left -= dt
+
+            # ---- a candidate event, accepted with probability rate / bound -----------------
+            if fire:
+                u = rng.random() * lam
                 if u < r_ma:
-                    bm[n_m] = X
-                    _anchor_factors(X, c_m, qp_m, qn_m, n_m)
+                    bm[n_m] = X  # binds at zero extension
                     n_m += 1
                     c_ma += 1
+                    dirty = True
                 else:
                     u -= r_ma
-                    if u < r_md:
-                        i = n_m - 1
-                        acc = 0.0
-                        for q in range(n_m):
-                            acc += rate_d[q]
-                            if u < acc:
-                                i = q
-                                break
-                        n_m -= 1
-                        bm[i] = bm[n_m]
-                        qp_m[i] = qp_m[n_m]
-                        qn_m[i] = qn_m[n_m]
-                        c_md += 1
-                    else:
-                        u -= r_md
-                        if u < r_ms:
-                            i = n_m - 1
-                            acc = 0.0
-                            for q in range(n_m):
-                                acc += abs(rate_s[q])
-                                if u < acc:
-                                    i = q
-                                    break
-                            if rate_s[i] > 0.0:
-                                bm[i] -= sigma
-                                c_sf += 1
-                            else:
+                    if u < lam_s:
+                        # a step candidate: motor i, uniform v on [0, s_max)
+                        q = u * inv_s_max
+                        i = int(q) if (q >= 0.0 and q < n_m) else n_m - 1
+                        v = u - i * s_max
+                        f = kappa_m * (X - bm[i])
+                        if f > f_s:
+                            if v < back:
                                 bm[i] += sigma
                                 c_sb += 1
-                            _anchor_factors(bm[i], c_m, qp_m, qn_m, i)
+                                dirty = True
                         else:
-                            u -= r_ms
-                            if r_ca > 0.0 and (u < r_ca or r_cd == 0.0):
-                                ac[n_c] = Z  # binds at zero extension: x_s unchanged
-                                _anchor_factors(Z, c_c, qp_c, qn_c, n_c)
-                                n_c += 1
-                                c_ca += 1
-                            elif r_cd > 0.0:
-                                u -= r_ca
-                                j = n_c - 1
-                                acc = 0.0
-                                for q in range(n_c):
-                                    acc += rate_c[q]
-                                    if u < acc:
-                                        j = q
-                                        break
+                            if f > 0.0:
+                                r = fwd0 - slope * f if stall > 0.0 else fwd0 * (1.0 - f / f_s)
+                            else:
+                                r = fwd0
+                            if v < r:
+                                bm[i] -= sigma
+                                c_sf += 1
+                                dirty = True
+                    else:
+                        u -= lam_s
+                        if u < lam_d:
+                            # a detachment candidate: motor i in proportion to its bound
+                            w = u * inv_omega_d0
+                            i = _pick(cum_m, n_m, w)
+                            lo = cum_m[i - 1] if i > 0 else 0.0
+                            w -= lo  # uniform on [0, bound of i)
+                            e, cl = _exponent(c_m, X - bm[i])
+                            c_clip += cl
+                            detach = w < 1.0  # the load factor is >= 1: no exponential
+                            if not detach:
+                                a = math.exp(e)
+                                detach = w < a
+                                if a > cum_m[i] - lo:
+                                    c_exceed += 1
+                            if detach:
+                                n_m -= 1
+                                bm[i] = bm[n_m]
+                                c_md += 1
+                                dirty = True
+                        else:
+                            u -= lam_d
+                            if u < r_ca or lam_c <= 0.0:
+                                if r_ca > 0.0:
+                                    ac[n_c] = Z  # binds at zero extension: x_s unchanged
+                                    n_c += 1
+                                    c_ca += 1
+                                    dirty = True
+                                    c_dirty = True
+                            else:
+                                # a clutch detachment candidate: clutch j, uniform w on
+                                # [0, b_c / k_off)
+                                q = (u - r_ca) / b_c
+                                j = int(q) if (q >= 0.0 and q < n_c) else n_c - 1
+                                w = (u - r_ca - j * b_c) * inv_k_off
                                 x_j = Z - ac[j]
-                                n_c -= 1
-                                ac[j] = ac[n_c]
-                                qp_c[j] = qp_c[n_c]
-                                qn_c[j] = qn_c[n_c]
-                                c_cd += 1
-                                if compliant:
-                                    # the substrate relaxes at once: x_s drops by
-                                    # kappa_c x_j / (k_s + n_c kappa_c), Z = X - x_s rises by it
-                                    Z += kappa_c * x_j / (k_s + kappa_c * n_c)
+                                e, cl = _exponent(c_c, x_j)
+                                c_clip += cl
+                                detach = w < 1.0
+                                if not detach:
+                                    a = math.exp(e)
+                                    detach = w < a
+                                    if a * k_off > b_c:
+                                        c_exceed += 1
+                                if detach:
+                                    n_c -= 1
+                                    ac[j] = ac[n_c]
+                                    c_cd += 1
+                                    dirty = True
+                                    c_dirty = True
+                                    if compliant:
+                                        # the substrate relaxes at once: x_s drops by
+                                        # kappa_c x_j / (k_s + n_c kappa_c), Z = X - x_s
+                                        # rises by it
+                                        Z += kappa_c * x_j / (k_s + kappa_c * n_c)
+                if dirty:
+                    win_left = 0.0  # the filament's dynamics changed: a new bound
 
-            # ---- keep the filament coordinate small (every X - anchor stays bit-exact) -----
+            # ---- keep the filament coordinate small (a new frame: a new bound) -------------
             if abs(X) > rebase:
                 for i in range(n_m):
                     bm[i] -= X
-                    _anchor_factors(bm[i], c_m, qp_m, qn_m, i)
                 fst[FST_X_OFFSET] += X
                 X = 0.0
+                win_left = 0.0
+                dirty = True
             if abs(Z) > rebase:
                 for j in range(n_c):
                     ac[j] -= Z
-                    _anchor_factors(ac[j], c_c, qp_c, qn_c, j)
                 Z = 0.0
+                win_left = 0.0
+                dirty = True
+                c_dirty = True
 
         if s_stop >= 0:
             break
@@ -512,8 +598,12 @@ def run_segments(
     ist[IST_CLUTCH_DETACH] += c_cd
     ist[IST_CLIPPED] += c_clip
     ist[IST_STOPS] += c_stop
+    ist[IST_BOUND_EXCEEDED] += c_exceed
     fst[FST_X] = X
     fst[FST_Z] = Z
+    fst[FST_WIN_LEFT] = win_left if not dirty else 0.0
+    fst[FST_WIN_X] = X_w
+    fst[FST_WIN_Z] = Z_w
     fst[FST_INT_F_MOTOR] += int_fm
     fst[FST_INT_F_CLUTCH] += int_fc
     fst[FST_TIME_NO_CLUTCH] += t_noc
@@ -563,13 +653,20 @@ def motor_renewal_clamped(p, k_max: int = 400):
 
 def _constants() -> tuple:
     """The module-level constants the kernel code reads, as Python has them now."""
-    return (float(EXP_CAP), float(_G_CAP), float(_Q_LIMIT), float(_REBASE)) + LAYOUT
+    return (
+        float(EXP_CAP),
+        float(_G_CAP),
+        float(Z_SIGMA),
+        float(_EXP_TABLE_RES),
+        float(_EXP_TABLE[-1]),
+        float(_REBASE),
+    ) + LAYOUT
 
 
 @njit(cache=True)
 def _compiled_constants():
     """The same constants as frozen into the cached machine code."""
-    return (EXP_CAP, _G_CAP, _Q_LIMIT, _REBASE) + LAYOUT
+    return (EXP_CAP, _G_CAP, Z_SIGMA, _EXP_TABLE_RES, _EXP_TABLE[-1], _REBASE) + LAYOUT
 
 
 _fresh = False  # the cache has been checked in this process
@@ -583,6 +680,6 @@ def _refresh_stale_cache() -> None:
     if _fresh:
         return
     if tuple(_compiled_constants()) != _constants():
-        for f in (_compiled_constants, _anchor_factors, _load_factor, run_segments):
+        for f in (_compiled_constants, _exp_up, _exponent, _pick, run_segments):
             f.recompile()
     _fresh = True

@@ -32,7 +32,7 @@ PAR_KAPPA_C = 10  #: clutch spring constant [N/m]
 PAR_GAMMA = 11  #: friction coefficient [N s/m]
 PAR_KBT = 12  #: thermal energy [J]
 PAR_SIGMA = 13  #: motor step [m]
-PAR_MAX_STEP = 14  #: accuracy setting: longest time the rates are held [s]
+PAR_MAX_STEP = 14  #: horizon of the thinning bound [s] (speed only; the scheme is exact)
 PAR_CLAMPED = 15  #: 1.0: the filament is pinned
 PAR_K_S = 16  #: substrate stiffness [N/m]
 PAR_COMPLIANT = 17  #: 1.0: the clutches load the substrate spring k_s (docs/substrate.md)
@@ -49,7 +49,8 @@ IST_STEP_BACK = 7
 IST_CLUTCH_ATTACH = 8
 IST_CLUTCH_DETACH = 9
 IST_CLIPPED = 10  #: load factors clipped at the exponent cap
-IST_STOPS = 11  #: stops (events and max_step moves)
+IST_STOPS = 11  #: kernel steps: event candidates (accepted or thinned), horizon ends, samples
+IST_BOUND_EXCEEDED = 12  #: thinning candidates whose rate exceeded the bound (expected: never)
 
 # -- fst: float64 state vector ----------------------------------------------------------------
 FST_X = 0  #: filament position X in the current frame [m]
@@ -61,6 +62,11 @@ FST_TIME = 5  #: simulated time [s]
 #: clutch-frame coordinate Z = X - x_s (filament minus substrate displacement) in the frame of
 #: the clutch anchors [m]: a clutch's extension is Z - anchor. Rigid substrate: Z moves with X.
 FST_Z = 6
+#: thinning window: time left [s] of the current rate bound's horizon (<= 0: none yet) ...
+FST_WIN_LEFT = 7
+#: ... and the filament position X and clutch frame Z at its start, in the current frame [m]
+FST_WIN_X = 8
+FST_WIN_Z = 9
 
 # -- out: columns of a sample row -------------------------------------------------------------
 OUT_N_M = 0  #: attached motors
@@ -105,6 +111,7 @@ IST = {
     "clutch_detach": IST_CLUTCH_DETACH,
     "clipped": IST_CLIPPED,
     "stops": IST_STOPS,
+    "bound_exceeded": IST_BOUND_EXCEEDED,
 }
 #: Index of the first event counter in ``ist``.
 IST_FIRST_COUNTER = IST_MOTOR_ATTACH
@@ -117,6 +124,9 @@ FST = {
     "time_no_clutch": FST_TIME_NO_CLUTCH,
     "time": FST_TIME,
     "Z": FST_Z,
+    "win_left": FST_WIN_LEFT,
+    "win_X": FST_WIN_X,
+    "win_Z": FST_WIN_Z,
 }
 #: Name -> column of a sample row ``out``.
 OUT = {

@@ -31,6 +31,7 @@ from mc_ros.sim.layout import (
     FST_INT_F_CLUTCH,
     FST_INT_F_MOTOR,
     FST_TIME,
+    FST_WIN_LEFT,
     FST_X,
     FST_Z,
     IST,
@@ -51,7 +52,8 @@ from mc_ros.sim.layout import (
 
 __all__ = ["StochasticSimulator", "DEFAULT_MAX_STEP"]
 
-#: Default accuracy setting of the stochastic kernel [s] (passes test_kernel_convergence).
+#: Default horizon of the stochastic kernel's rate bound [s]: a speed setting (the kernel is exact
+#: for any value), the fastest at Table 1.
 DEFAULT_MAX_STEP = 2.0e-4
 
 
@@ -113,16 +115,8 @@ class StochasticSimulator(GridSimulator):
         return _check_count("N_m", p.N_m), _check_count("N_c", p.N_c)
 
     def _alloc_scratch(self) -> None:
-        N_m, N_c = int(self._ist[IST_N_M_TOTAL]), int(self._ist[IST_N_C_TOTAL])
-        self._scratch = (
-            np.zeros(N_m),
-            np.zeros(N_m),
-            np.zeros(N_c),
-            np.zeros(N_m),
-            np.zeros(N_m),
-            np.zeros(N_c),
-            np.zeros(N_c),
-        )
+        """The kernel's scratch array: the motors' cumulative rate bounds."""
+        self._scratch = (np.zeros(int(self._ist[IST_N_M_TOTAL])),)
 
     # -- interface --------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> None:
@@ -162,6 +156,7 @@ class StochasticSimulator(GridSimulator):
         ):
             events += self._relax_substrate(x_s_before, t)
         self._par = _k.pack_params(params, self.max_step, self.clamped)
+        self._fst[FST_WIN_LEFT] = 0.0  # the kernel's rate bound is for the old parameters
         self._alloc_scratch()
         return events
 
@@ -412,10 +407,14 @@ class StochasticSimulator(GridSimulator):
         self._bm = np.array(state["bm"], dtype=np.float64)
         self._ac = np.array(state["ac"], dtype=np.float64)
         self._ist = np.array(state["ist"], dtype=np.int64)
+        if self._ist.size < len(IST):  # a state from before the newer counters
+            self._ist = np.append(self._ist, np.zeros(len(IST) - self._ist.size, dtype=np.int64))
         self._fst = np.array(state["fst"], dtype=np.float64)
-        if self._fst.size < len(FST):  # a state from before the substrate slot: Z moved with X
-            self._fst = np.append(self._fst, np.zeros(len(FST) - self._fst.size))
-            self._fst[FST_Z] = self._fst[FST_X]
+        if self._fst.size < len(FST):  # a state from before the newer slots (zero: no bound)
+            size = self._fst.size
+            self._fst = np.append(self._fst, np.zeros(len(FST) - size))
+            if size <= FST_Z:  # from before the substrate slot: Z moved with X
+                self._fst[FST_Z] = self._fst[FST_X]
         self._rng = np.random.Generator(np.random.PCG64())
         self._rng.bit_generator.state = copy.deepcopy(state["rng"])
         self._par = _k.pack_params(self._params, self.max_step, self.clamped)
