@@ -142,6 +142,11 @@ _N_IST = len(IST)
 _N_FST = len(FST)
 _REBASE = 1.0e-7  # [m]
 _G_CAP = math.exp(EXP_CAP)
+_E = math.e
+#: Largest exponent c * (thermal reach over the horizon) before the horizon is shortened.
+Q_REACH = 1.0
+#: Shortest horizon, as a fraction of max_step (keeps simulated time moving).
+_H_FLOOR = 1e-9
 #: Width of the filament window of a rate bound in standard deviations of the thermal
 #: displacement over its horizon: the filament leaves it with probability < 3e-15 per window.
 Z_SIGMA = 8.0
@@ -257,7 +262,6 @@ def run_segments(rng, par, bm, ac, ist, fst, seg, rec, out, cum_m, max_stops):
     c_m = kappa_m / f_d
     c_c = kappa_c / F_b
     diff = math.sqrt(2.0 * kBT / Gamma)
-    sqrt_horizon = math.sqrt(horizon)
     # step rates [1/s]; a subnormal sigma or f_s (allowed: any positive value) must not
     # divide by an underflowed zero or give inf * 0 = NaN, so the rates are kept finite
     fwd0 = min(v_u / sigma, RATE_MAX)
@@ -266,6 +270,9 @@ def run_segments(rng, par, bm, ac, ist, fst, seg, rec, out, cum_m, max_stops):
     stall = sigma * f_s
     slope = v_u / stall if stall > 0.0 else math.inf
     inv_gamma = 1.0 / Gamma
+    q = Q_REACH / (Z_SIGMA * diff * c_m)
+    h_reach_m = q * q  # the horizon over which the motors' thermal reach is Q_REACH / c_m
+    h_reach_c = horizon
     inv_s_max = 1.0 / s_max if s_max > 0.0 else 0.0
     inv_omega_d0 = 1.0 / omega_d0
     inv_k_off = 1.0 / k_off if k_off > 0.0 else 0.0
@@ -358,6 +365,8 @@ def run_segments(rng, par, bm, ac, ist, fst, seg, rec, out, cum_m, max_stops):
                 # with rho = k_s / (k_s + n_c kappa_c), and each extension moves by rho dX
                 rho = k_s / (k_s + kappa_c * n_c) if compliant else 1.0
                 r_ca = min(k_on * (N_c - n_c), RATE_MAX)
+                q = Q_REACH / (Z_SIGMA * diff * c_c * rho)
+                h_reach_c = q * q
                 c_dirty = False
             if dirty:
                 # ---- the filament's OU constants and the attachment rate -------------------
@@ -368,29 +377,43 @@ def run_segments(rng, par, bm, ac, ist, fst, seg, rec, out, cum_m, max_stops):
                     kt = kBT * i_st
                 r_ma = min(omega_a * (N_m - n_m), RATE_MAX)
                 # ---- the rate bound over the horizon h from (X_w, Z_w) ---------------------
-                # dX = (F_w - K (X - X_w)) / Gamma ds + diff dW; if sup |diff W| <= w on
-                # [0, h], sup |X - X_w| <= R = (h |F_w| / Gamma + w) / (1 - K h / Gamma)
-                # (K h / Gamma <= 1/2). w = Z_SIGMA diff sqrt(h) is exceeded with probability
-                # <= 2 erfc(Z_SIGMA / sqrt 2) < 3e-15 (reflection principle).
+                # dX = (F_w - K (X - X_w)) / Gamma ds + diff dW. Soft (K h / Gamma <= 1/2): if
+                # sup |diff W| <= w on [0, h], sup |X - X_w| <= R = (h |F_w| / Gamma + w) /
+                # (1 - K h / Gamma); w = Z_SIGMA diff sqrt(h) is exceeded with probability
+                # <= 2 erfc(Z_SIGMA / sqrt 2) < 3e-15 (reflection principle). Stiff: the mean
+                # moves by at most |F_w| / K and the noise e^(-K s / Gamma) diff B(tau(s)),
+                # on each of m pieces of length Gamma / 2K, stays below
+                # z sqrt(e kBT / K) with z^2 = Z_SIGMA^2 + 2 ln(2 m): failure < 2e-14.
+                # The horizon is max_step, shortened where the thermal reach alone would make
+                # a load factor's bound exceed e^Q_REACH (steep load dependence, soft filament):
+                # then the bound is rebuilt more often instead of thinning hopelessly.
+                h = horizon
+                if n_m > 0 and h_reach_m < h:
+                    h = h_reach_m
+                if n_c > 0 and h_reach_c < h:
+                    h = h_reach_c
+                if not (h >= horizon * _H_FLOOR):  # also NaN
+                    h = horizon * _H_FLOOR
                 new = win_left <= 0.0
                 if new:
                     X_w = X
                     Z_w = Z
-                h = horizon
-                sq = sqrt_horizon
-                if th * h > 0.5:
-                    h = 0.5 / th
-                    sq = math.sqrt(h)
-                ok = h >= horizon * 1e-6
-                if new:
-                    win_left = h if ok else horizon
+                    win_left = h
                 s_b = 0.0
                 for i in range(n_m):
                     s_b += bm[i]
                 R = 0.0
-                if ok and not clamped:
+                ok = True
+                if not clamped:
                     f_w = -kappa_m * (n_m * X_w - s_b) - kappa_c * (n_c * Z_w - s_a)
-                    R = (h * abs(f_w) * inv_gamma + Z_SIGMA * diff * sq) / (1.0 - th * h)
+                    if th * h <= 0.5:
+                        R = (h * abs(f_w) * inv_gamma + Z_SIGMA * diff * math.sqrt(h)) / (
+                            1.0 - th * h
+                        )
+                    else:
+                        m = 2.0 * th * h + 1.0
+                        z = math.sqrt(Z_SIGMA * Z_SIGMA + 2.0 * math.log(2.0 * m))
+                        R = abs(f_w) * i_st + z * math.sqrt(_E * kt)
                     ok = R < math.inf
                 # per motor: exp(c |X - b_i|) <= exp(c (|X_w - b_i| + R)) while |X - X_w| <= R
                 g = 0.0
@@ -457,13 +480,18 @@ def run_segments(rng, par, bm, ac, ist, fst, seg, rec, out, cum_m, max_stops):
                 win_left -= dt
             else:
                 if dt == remaining:
+                    # a sample time: the bound ends here too, so that a state saved on the
+                    # sample grid holds no bound (and one without the bound's slots continues
+                    # bit for bit)
                     remaining = 0.0
-                else:
+                    win_left = 0.0
+                    dirty = True
+                elif dt == win_left:
                     remaining -= dt
-                if dt == win_left:
                     win_left = 0.0
                     dirty = True  # horizon over: a new bound
                 else:
+                    remaining -= dt
                     win_left -= dt
 
             # ---- a candidate event, accepted with probability rate / bound -----------------
@@ -657,6 +685,8 @@ def _constants() -> tuple:
         float(EXP_CAP),
         float(_G_CAP),
         float(Z_SIGMA),
+        float(Q_REACH),
+        float(_H_FLOOR),
         float(_EXP_TABLE_RES),
         float(_EXP_TABLE[-1]),
         float(_REBASE),
