@@ -13,32 +13,34 @@ equation by equation):
 * The filament position X: ``Gamma dX = F dt + sqrt(2 Gamma kBT) dW`` with
   ``F = -sum kappa_m y_i - sum kappa_c x_i``; every attached ``y_i`` and ``x_i`` moves by dX.
 
-Algorithm (exact mechanics, frozen rates). Between two consecutive "stops" the set of attached
-molecules is fixed, so the filament is an Ornstein-Uhlenbeck process with stiffness
-``K = n_m kappa_m + n_c kappa_c`` and is advanced *exactly*::
+Algorithm (event-driven, exact; docs/kernel.md, "Algorithm"). Between two events the set of
+attached molecules is fixed, so the filament is an Ornstein-Uhlenbeck process with stiffness
+``K = n_m kappa_m + n_c kappa_c`` and is advanced *exactly* to any time::
 
     u(dt) = (F/K) (1 - a) + sqrt(kBT/K (1 - a^2)) xi,   a = exp(-K dt / Gamma)
     u(dt) = sqrt(2 kBT dt / Gamma) xi                      (K = 0)
 
-At each stop all rates are evaluated at the current extensions and frozen; the waiting time to
-the next event is drawn from the total rate (Gillespie). The stop is the earliest of that event,
-``max_step`` after the previous stop, and the next sample time; the exponential's memorylessness
-makes discarding the unused waiting time exact for piecewise-constant rates. The only
-approximation is that the rates (which depend on the extensions, which move with the filament)
-are held constant for at most ``max_step``: the scheme is first order in ``max_step`` and
-converges to the paper's continuous-time model as ``max_step -> 0`` (test_kernel_convergence).
+The extension-dependent step and detachment rates are simulated by thinning: candidates come
+from a Poisson process at an upper bound of the total rate, valid while the filament stays
+within its reach R of where the bound started (thermal displacement within 8 standard
+deviations over the bound's horizon ``max_step``: failure < 3e-15 per bound); at a candidate
+the filament is moved exactly to that time, a molecule is chosen in proportion to its bound
+and the candidate accepted with probability (true rate) / (bound). No rate is ever frozen:
+``max_step`` only sets how long a bound is used before it is rebuilt (speed, not accuracy).
+A bound is rebuilt after every event, at every sample time and at the end of its horizon.
 
 Molecules are identical, so attached molecules are stored compactly: the first ``n_m`` entries
 of ``bm`` are the anchors of the attached motors (``y_i = X - bm[i]``), likewise ``ac`` for
-clutches (``x_i = X - ac[j]``). Moving the filament is then O(1); the rate pass is
-O(n_m + n_c) per stop. The filament coordinate is re-based (anchors shifted by X, X -> 0, which
+clutches (``x_i = Z - ac[j]``). Moving the filament is then O(1) (the force is a sum of
+anchors), a candidate is O(1) plus the choice of its motor, a new bound one pass over the
+attached motors. The filament coordinate is re-based (anchors shifted by X, X -> 0, which
 leaves every ``X - b`` bit-identical) whenever |X| > 100 nm (or |X| kappa / force-scale > 50)
-so that precision never degrades and the load factors cannot overflow.
+so that precision never degrades.
 
 Exponents of the load-dependent rates are clipped at :data:`EXP_CAP`
 (:data:`mc_ros.core.limits.KERNEL_EXP_CAP`: a lifetime below 1e-20 s, i.e. immediate rupture),
-so runaway extensions give finite numbers: the molecule ruptures at the next stop and, for
-clutches, rebinds later at zero extension.
+so runaway extensions give finite numbers: the molecule ruptures at its next candidate and,
+for clutches, rebinds later at zero extension.
 
 Parameters and state travel in flat arrays (``par``, ``ist``, ``fst``, rows of ``out``) whose
 slots are named once in :mod:`mc_ros.sim.layout`; the numba code indexes them with those names.
@@ -54,8 +56,8 @@ Random numbers come from a ``numpy.random.Generator`` passed in, whose ``bit_gen
 is saved and restored by :mod:`mc_ros.sim` for exact reproduction.
 
 This module is longer than the house limit of ~400 lines because :func:`run_segments` is one
-function of ~250 lines: the stop loop (rates, waiting time, filament move, event choice,
-re-base) shares some thirty local variables (counts, total rates, event counters, integrals),
+function of ~350 lines: the event loop (rate bound, candidate time, filament move, thinning,
+re-base) shares some forty local variables (counts, total rates, event counters, integrals),
 which numba helpers would have to take and return one by one; it reads best, and is checked
 bit for bit (test_kernel_exact, test_budget), as one body.
 """
