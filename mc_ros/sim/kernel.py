@@ -272,8 +272,10 @@ def run_segments(rng, par, bm, ac, ist, fst, seg, rec, out, cum_m, max_stops):
     stall = sigma * f_s
     slope = v_u / stall if stall > 0.0 else math.inf
     inv_gamma = 1.0 / Gamma
-    q = Q_REACH / (Z_SIGMA * diff * c_m)
-    h_reach_m = q * q  # the horizon over which the motors' thermal reach is Q_REACH / c_m
+    # the horizon over which the thermal reach is Q_REACH / c (inf: no limit; a huge Gamma
+    # can make diff underflow to 0)
+    q = Z_SIGMA * diff * c_m
+    h_reach_m = (Q_REACH / q) ** 2 if q > 0.0 else math.inf
     h_reach_c = horizon
     inv_s_max = 1.0 / s_max if s_max > 0.0 else 0.0
     inv_omega_d0 = 1.0 / omega_d0
@@ -367,8 +369,8 @@ def run_segments(rng, par, bm, ac, ist, fst, seg, rec, out, cum_m, max_stops):
                 # with rho = k_s / (k_s + n_c kappa_c), and each extension moves by rho dX
                 rho = k_s / (k_s + kappa_c * n_c) if compliant else 1.0
                 r_ca = min(k_on * (N_c - n_c), RATE_MAX)
-                q = Q_REACH / (Z_SIGMA * diff * c_c * rho)
-                h_reach_c = q * q
+                q = Z_SIGMA * diff * c_c * rho
+                h_reach_c = (Q_REACH / q) ** 2 if q > 0.0 else math.inf
                 c_dirty = False
             if dirty:
                 # ---- the filament's OU constants and the attachment rate -------------------
