@@ -258,7 +258,11 @@ class Tree:
         return time.perf_counter() - t
 
     def simulate(self, duration: float) -> float:
-        return (duration - 1.0) / (self.simulate_wall(duration) - self.simulate_wall(1.0))
+        """x real time of ``mc_simulate`` with its start-up (a 1 s run; the fastest seen so far
+        for this tree, so that one slow start-up on a loaded machine cannot make the difference
+        meaningless) taken out."""
+        self.startup = min(getattr(self, "startup", math.inf), self.simulate_wall(1.0))
+        return (duration - 1.0) / (self.simulate_wall(duration) - self.startup)
 
     def node_cpu(self, window: float, tmp: Path) -> float:
         """sim_node's CPU share of one core at 1 kHz with recording, over ``window`` s."""
