@@ -74,3 +74,11 @@ def test_an_older_snapshot_continues_and_a_parameter_change_drops_the_bound():
     np.testing.assert_array_equal(again.advance(0.5).traction, sim.advance(0.5).traction)
     sim.set_params(CYCLES.replace(k_off=0.2))
     assert sim.get_state()["fst"][FST_WIN_LEFT] == 0.0
+
+
+def test_the_cached_kernel_is_not_stale_by_construction():
+    """Every constant the kernel reads is in both halves of the stale-cache check; otherwise
+    every process start would recompile the kernel (seconds)."""
+    from mc_ros.sim import kernel
+
+    assert tuple(kernel._compiled_constants()) == kernel._constants()

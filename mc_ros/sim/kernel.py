@@ -700,7 +700,16 @@ def _constants() -> tuple:
 @njit(cache=True)
 def _compiled_constants():
     """The same constants as frozen into the cached machine code."""
-    return (EXP_CAP, _G_CAP, Z_SIGMA, _EXP_TABLE_RES, _EXP_TABLE[-1], _REBASE) + LAYOUT
+    return (
+        EXP_CAP,
+        _G_CAP,
+        Z_SIGMA,
+        Q_REACH,
+        _H_FLOOR,
+        _EXP_TABLE_RES,
+        _EXP_TABLE[-1],
+        _REBASE,
+    ) + LAYOUT
 
 
 _fresh = False  # the cache has been checked in this process
