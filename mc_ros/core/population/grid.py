@@ -47,6 +47,10 @@ __all__ = [
     "REFINE_COARSE",
     "DYN_REFINE",
     "N_CLUTCH",
+    "MAX_BLOCKS",
+    "MAX_DENSE_CELLS",
+    "lattice_steps",
+    "check_dense_size",
 ]
 
 HAZARD_CUT = 40.0  #: the domain ends where the cumulative rupture hazard reaches this
@@ -63,6 +67,14 @@ ATOL_FRACTION = 1e-2
 REFINE_COARSE = 0.5  #: grid of the dense eigenvalue survey (fraction of the resolution)
 DYN_REFINE = 1e-4  #: smallest motor cell / sigma of the dynamic grid (k_off > 0)
 N_CLUTCH = 240  #: clutch cells at resolution 1 (steady-state grid)
+#: Most lattice steps sigma a motor grid spans on either side of y = 0: the grid has one block
+#: of ~M_PER_SIGMA cells per step, so an extension range of 1e20 steps (f_s = 1e12 N, or
+#: sigma = 1e-300 m) would otherwise be a grid of 1e21 cells, allocated until memory runs out.
+MAX_BLOCKS = 400
+#: Most cells of a Jacobian that is built dense (the eigenvalue survey): its memory grows with
+#: the square (2000 cells: 32 MB) and the time of the eigenvalue solve with the cube (~20 s at
+#: 1800 cells on a busy 2-core machine).
+MAX_DENSE_CELLS = 2000
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(6)  #: cell-average quadrature
 
 
@@ -113,6 +125,28 @@ def cell_average(func, faces, breaks):
 
 def stall_extension(p):
     return p.f_s / p.kappa_m
+
+
+def lattice_steps(what: str, extension: float, sigma: float) -> int:
+    """ceil(extension / sigma): the lattice steps a motor grid needs to span ``extension`` [m];
+    a :class:`PopulationError` naming ``what`` when that exceeds :data:`MAX_BLOCKS` (or is not
+    a number: an extension or a step size that over- or underflows)."""
+    steps = extension / sigma
+    if not 0 <= steps <= MAX_BLOCKS:
+        raise PopulationError(
+            f"{what}: motor extension range {extension:.3g} m = {steps:.3g} steps of "
+            f"sigma = {sigma:.3g} m exceeds the grid (at most {MAX_BLOCKS} steps)"
+        )
+    return int(math.ceil(steps))
+
+
+def check_dense_size(n: int) -> None:
+    """A :class:`PopulationError` when a dense n x n Jacobian exceeds :data:`MAX_DENSE_CELLS`."""
+    if n > MAX_DENSE_CELLS:
+        raise PopulationError(
+            f"grid of {n} cells exceeds the grid budget of the eigenvalue survey (at most "
+            f"{MAX_DENSE_CELLS} cells; the extension ranges are too wide for the step size)"
+        )
 
 
 @dataclass

@@ -7,6 +7,7 @@ and tiled; clutch grids are scaled from one unit grid (both cached).
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -23,12 +24,12 @@ from mc_ros.core.population.grid import (
     M_PER_SIGMA,
     N_CLUTCH,
     Grid,
-    PopulationError,
     _stencils,
     cell_average,
     clutch_grid,
     clutch_rate,
     face_weights,
+    lattice_steps,
     moment_vector,
     motor_grid,
     motor_rates,
@@ -49,8 +50,23 @@ __all__ = [
     "layer_width",
 ]
 
-#: operators shared by grids of the same layout (block transport, block moments, unit clutch)
-_CACHE: dict = {}
+#: operators shared by grids of the same layout (block transport, block moments, unit clutch);
+#: the block layout follows the boundary layer of each velocity V, so the keys are many: the
+#: least recently used entries beyond :data:`CACHE_SIZE` are dropped
+_CACHE: OrderedDict = OrderedDict()
+CACHE_SIZE = 256
+
+
+def _cached(key, make):
+    """``_CACHE[key]``, made by ``make()`` when missing (LRU, at most CACHE_SIZE entries)."""
+    try:
+        _CACHE.move_to_end(key)
+        return _CACHE[key]
+    except KeyError:
+        value = _CACHE[key] = make()
+        while len(_CACHE) > CACHE_SIZE:
+            _CACHE.popitem(last=False)
+        return value
 
 
 def block_transport(gm: Grid, Mb: int, sign: int):
@@ -60,7 +76,8 @@ def block_transport(gm: Grid, Mb: int, sign: int):
     K = gm.n // Mb
     fb = gm.faces[: Mb + 1] - gm.faces[0]
     key = ("mt", fb.tobytes(), sign)
-    if key not in _CACHE:
+
+    def make():
         g1 = Grid(fb, np.r_[True, np.zeros(Mb - 1, bool), True], 0)
         i, first, ncell = _stencils(g1, sign)
         rows, cols, vals = [], [], []
@@ -73,8 +90,9 @@ def block_transport(gm: Grid, Mb: int, sign: int):
             rows.append(np.repeat(i[sel], k))
             cols.append((first[sel][:, None] + np.arange(k)[None, :]).ravel())
             vals.append(Wt.ravel())
-        _CACHE[key] = (np.concatenate(rows), np.concatenate(cols), np.concatenate(vals))
-    r, c, v = _CACHE[key]
+        return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+
+    r, c, v = _cached(key, make)
     off = (np.arange(K) * Mb)[:, None]
     R = (r[None, :] + off).ravel()
     C = (c[None, :] + off).ravel()
@@ -86,10 +104,7 @@ def block_moment(gm: Grid, Mb: int) -> np.ndarray:
     K = gm.n // Mb
     fb = gm.faces[: Mb + 1] - gm.faces[0]
     key = ("mm", fb.tobytes())
-    if key not in _CACHE:
-        g1 = Grid(fb, np.r_[True, np.zeros(Mb - 1, bool), True], 0)
-        _CACHE[key] = moment_vector(g1)
-    w1 = _CACHE[key]
+    w1 = _cached(key, lambda: moment_vector(Grid(fb, np.r_[True, np.zeros(Mb - 1, bool), True], 0)))
     offs = gm.faces[0] + np.arange(K) * (fb[-1])
     return (w1[None, :] + offs[:, None]).ravel()
 
@@ -98,10 +113,12 @@ def scaled_clutch(n: int, grade: float, X: float, sign: int):
     """Clutch transport / moment on [-X, 0]: the grid is X times a fixed one, so D = D_1 / X
     and the moment vector is X times that of the unit grid."""
     key = ("c", n, grade, sign)
-    if key not in _CACHE:
+
+    def make():
         g1 = clutch_grid(1.0, 0.0, n, grade=grade)
-        _CACHE[key] = (transport_matrix(g1, sign), moment_vector(g1))
-    D1, w1 = _CACHE[key]
+        return transport_matrix(g1, sign), moment_vector(g1)
+
+    D1, w1 = _cached(key, make)
     return D1 / X, w1 * X
 
 
@@ -152,10 +169,8 @@ def motor_range(p: Params, V: float) -> tuple[int, int]:
         Y = math.log1p(HAZARD_CUT * c * abs(V) / p.omega_d0) / c
     else:
         Y = 0.0
-    k_lo = max(1, int(math.ceil(Y / p.sigma)))
-    k_hi = int(math.ceil(stall_extension(p) / p.sigma)) + 1
-    if k_lo > 400:
-        raise PopulationError(f"v_u/omega_d0: motor extension range {Y:.3g} m exceeds the grid")
+    k_lo = max(1, lattice_steps("v_u/omega_d0 (with f_d, kappa_m)", Y, p.sigma))
+    k_hi = lattice_steps("f_s/kappa_m (stall)", stall_extension(p), p.sigma) + 1
     return k_lo, k_hi
 
 
@@ -200,8 +215,8 @@ def dynamic_operators(
     M = max(2, int(round(M_PER_SIGMA * resolution)))
     c = p.kappa_m / p.f_d
     Y = math.log1p(HAZARD_CUT * c * V_max / p.omega_d0) / c
-    k_lo = max(2, int(math.ceil(Y / p.sigma)))
-    k_hi = int(math.ceil((stall_extension(p) + Y) / p.sigma)) + 1
+    k_lo = max(2, lattice_steps("v_u/omega_d0 (with f_d, kappa_m)", Y, p.sigma))
+    k_hi = lattice_steps("f_s/kappa_m (stall) + slip", stall_extension(p) + Y, p.sigma) + 1
     if refine:
         h, r = 1.0 / M, LAYER_RATIO ** (1 / resolution)
         geo, w = [], min(refine / resolution, h)

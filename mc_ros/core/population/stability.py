@@ -14,7 +14,7 @@ from scipy.sparse.linalg import splu
 
 from mc_ros.core.labels import Phase
 from mc_ros.core.params import Params
-from mc_ros.core.population.grid import REFINE_COARSE, source_vector
+from mc_ros.core.population.grid import REFINE_COARSE, check_dense_size, source_vector
 from mc_ros.core.population.operators import steady_operators
 from mc_ros.core.population.steady import SteadyState, force_balance
 
@@ -32,6 +32,7 @@ def jacobian(p: Params, ss: SteadyState) -> np.ndarray:
     em = source_vector(gm, V)
     ym = ops.ym
     nm = gm.n
+    check_dense_size(nm + (ops.gc.n if p.k_off != 0.0 else 2))
     if p.k_off == 0.0:
         n_c = st["n_c"]
         # state (m, n_c, S_c); V = (-kappa_m y.m - kappa_c S_c)/Gamma

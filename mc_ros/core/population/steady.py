@@ -18,6 +18,7 @@ from mc_ros.core.population.grid import (
     M_PER_SIGMA,
     SCAN_RESOLUTION,
     PopulationError,
+    lattice_steps,
     motor_grid,
     motor_rates,
     source_vector,
@@ -160,7 +161,7 @@ def _steady_koff0(p: Params, res: float) -> list[SteadyState]:
     )
     # grid state for the (non-smooth) linearisation: V = 0 on the motor grid
     M = max(2, int(round(M_PER_SIGMA * res)))
-    k_hi = int(math.ceil(stall_extension(p) / p.sigma)) + 1
+    k_hi = lattice_steps("f_s/kappa_m (stall)", stall_extension(p), p.sigma) + 1
     ops = build_operators(p, motor_grid(p, 2, k_hi, M), None)
     u = spsolve(ops.Rm, -source_vector(ops.gm, 0.0))
     Lg = u.sum()

@@ -1,0 +1,98 @@
+"""The process that runs :func:`~mc_ros.core.population.analyse` for
+:class:`~mc_ros.core.population.background.BackgroundAnalysis` (``python -m
+mc_ros.core.population.worker MEMORY_BYTES NICE``).
+
+It reads pickled :class:`~mc_ros.core.params.Params` from stdin and answers each with the
+pickled document of ``analyse``, both framed by :func:`write_frame`. Its address space is
+capped at ``MEMORY_BYTES`` (``RLIMIT_AS``; 0: no cap), so a grid that outgrows the budget ends
+in a ``MemoryError`` reported in the document, never in the caller's memory; it runs at
+``nice`` ``NICE`` with one BLAS thread, so it never competes with a real-time stream for the
+cores. Only the protocol uses the process's stdout (anything printed goes to stderr).
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import struct
+import sys
+from typing import Any, BinaryIO
+
+__all__ = ["read_frame", "write_frame", "main", "WORKER_ENV"]
+
+_HEADER = struct.Struct("<Q")
+#: environment of the worker: one BLAS/OpenMP thread
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def write_frame(stream: BinaryIO, obj: Any) -> None:
+    """``obj`` pickled, after its length (8 bytes, little endian)."""
+    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    stream.write(_HEADER.pack(len(data)) + data)
+    stream.flush()
+
+
+def _read_exactly(stream: BinaryIO, n: int) -> bytes | None:
+    chunks, left = [], n
+    while left:
+        chunk = stream.read(left)
+        if not chunk:
+            return None
+        chunks.append(chunk)
+        left -= len(chunk)
+    return b"".join(chunks)
+
+
+def read_frame(stream: BinaryIO) -> Any:
+    """The next object written by :func:`write_frame`; EOFError at the end of the stream."""
+    head = _read_exactly(stream, _HEADER.size)
+    if head is None:
+        raise EOFError("end of stream")
+    data = _read_exactly(stream, _HEADER.unpack(head)[0])
+    if data is None:
+        raise EOFError("end of stream inside a frame")
+    return pickle.loads(data)
+
+
+def _limit_memory(limit: int) -> None:
+    if limit > 0:
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    limit = int(args[0]) if args else 0
+    nice = int(args[1]) if len(args) > 1 else 0
+    out = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)  # prints of the libraries go to stderr, the protocol keeps stdout
+    if nice:
+        try:
+            os.nice(nice)
+        except OSError:
+            pass
+    from mc_ros.core.population.analysis import analyse
+
+    _limit_memory(limit)
+    inp = sys.stdin.buffer
+    while True:
+        try:
+            p = read_frame(inp)
+        except EOFError:
+            return 0
+        try:
+            res = analyse(p)
+        except MemoryError:
+            res = {
+                "phase": "NFP",
+                "fixed_point": None,
+                "error": f"the analysis exceeds its memory budget ({limit / 2**20:.0f} MB)",
+            }
+        except Exception as exc:  # noqa: BLE001 - reported in the document, never raised
+            res = {"phase": "NFP", "fixed_point": None, "error": str(exc)}
+        write_frame(out, res)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
