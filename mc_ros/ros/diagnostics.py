@@ -31,6 +31,7 @@ __all__ = [
     "jitter_percentiles",
     "degenerate",
     "status",
+    "stuck_array",
     "DiagnosticsMixin",
 ]
 
@@ -58,6 +59,7 @@ class Period:
     simulation_error: str = ""
     new_output_capped: int = 0  #: ticks whose batch was cut to the publishing budget
     max_output: int = 0  #: samples a tick may put out (publishing budget)
+    stuck: str = ""  #: callbacks that did not return within the watchdog's limit
 
 
 def jitter_percentiles(jitter: list[float]) -> tuple[float, float]:
@@ -142,6 +144,8 @@ def _rules(p: Period) -> list[tuple[str, str, bool]]:
         )
     if p.regime == "runaway":
         out.append(("warn", "runaway regime (clutches slipping)", False))
+    if p.stuck:
+        out.append(("error", f"stuck: {p.stuck}", True))
     if p.simulation_error:
         out.append(("error", f"simulation failed: {p.simulation_error}", False))
     if p.recording_error:
@@ -169,6 +173,22 @@ _DIAG_LEVEL = {
     "warn": DiagnosticStatus.WARN,
     "error": DiagnosticStatus.ERROR,
 }
+
+
+def stuck_array(name: str, fqn: str, text: str) -> DiagnosticArray:
+    """The ERROR status the watchdog publishes while a callback is stuck (``text``: what, for
+    how long), for node ``name`` (fully qualified ``fqn``), stamped with the wall clock."""
+    entry = DiagnosticStatus(
+        level=DiagnosticStatus.ERROR,
+        name=f"{name}: simulation",
+        message=f"stuck: {text}",
+        hardware_id=fqn,
+        values=[KeyValue(key="stuck", value=text)],
+    )
+    msg = DiagnosticArray(status=[entry])
+    t = time.time_ns()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = t // 1_000_000_000, t % 1_000_000_000
+    return msg
 
 
 class DiagnosticsMixin:
@@ -239,6 +259,7 @@ class DiagnosticsMixin:
     def _publish_diagnostics(self) -> None:
         self._check_duplicates()
         values = self.diagnostics_values()
+        values["stuck"] = stuck = self._watchdog.stalls()
         overruns, budget = self._pacer.overruns, self._sim.budget_exceeded
         capped = self._output.capped
         level, message, warning = status(
@@ -259,6 +280,7 @@ class DiagnosticsMixin:
                 simulation_error=self._simulation_error,
                 new_output_capped=capped - self._last_capped,
                 max_output=self._output.max_samples,
+                stuck=stuck,
             )
         )
         self._last_overruns, self._last_budget_exceeded = overruns, budget

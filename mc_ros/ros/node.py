@@ -20,6 +20,7 @@ on the traction header and as the MCAP log time. Messages are serialized once
 from __future__ import annotations
 
 import sys
+import threading
 import time
 import warnings
 
@@ -27,6 +28,7 @@ import rclpy
 import rclpy.executors
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException
@@ -52,6 +54,7 @@ from mc_ros.ros.parameters import (  # noqa: F401 - DEFAULT_STOCHASTIC_PRESET, M
     PendingChanges,
 )
 from mc_ros.ros.recording import RecordingMixin
+from mc_ros.ros.watchdog import Watchdog, guarded
 from mc_ros.sim import make_simulator
 from mc_ros.sim.pacing import Pacer
 
@@ -66,6 +69,10 @@ OUTPUT_BUDGET_FRACTION = 0.8
 #: Requests ~/reset and ~/pause queue before DDS drops the oldest (a burst of this many is
 #: answered; a client must size its own queue for its responses too).
 SERVICE_QUEUE_DEPTH = 1000
+#: Threads of the executor: the simulation's callbacks (tick, ~/reset, ~/pause, diagnostics)
+#: take turns in one callback group, the parameter services run in the node's default group
+#: beside them, so they answer even while a tick is stuck.
+EXECUTOR_THREADS = 2
 #: Wall-clock budget [s] of the start-up warm-up step (numba compile or cache load included).
 WARM_UP_BUDGET = 2.0
 
@@ -123,12 +130,29 @@ class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
         self._wrap_parameter_events()
 
         # ---- services --------------------------------------------------------------------------
+        # the simulation's callbacks take turns in one group (the parameter services, in the
+        # node's default group, answer beside them); each runs under the watchdog
+        self._sim_group = MutuallyExclusiveCallbackGroup()
+        self._watchdog = Watchdog(self._report_stuck)
         srv_qos = QoSProfile(depth=SERVICE_QUEUE_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_service(Trigger, "~/reset", self._on_reset, qos_profile=srv_qos)
-        self.create_service(SetBool, "~/pause", self._on_pause, qos_profile=srv_qos)
+        self.create_service(
+            Trigger,
+            "~/reset",
+            guarded(self._watchdog, "~/reset", self._on_reset),
+            qos_profile=srv_qos,
+            callback_group=self._sim_group,
+        )
+        self.create_service(
+            SetBool,
+            "~/pause",
+            guarded(self._watchdog, "~/pause", self._on_pause),
+            qos_profile=srv_qos,
+            callback_group=self._sim_group,
+        )
 
         # ---- state, timers -------------------------------------------------------------------
         self._recorder: SessionRecorder | None = None
+        self._recorder_lock = threading.RLock()  # parameter events arrive on another thread
         self._recording_error = ""
         self._k = 0  # global sample index of the last published sample (stamps continue)
         self._paused = False
@@ -154,10 +178,19 @@ class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
         self._last_tick: float | None = None
         if self._factor != 1.0:
             self._ensure_clock_pub()
-        self._timer = self.create_timer(self._tick_period, self._tick, clock=steady)
-        self._diag_timer = self.create_timer(
-            diagnostics.DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=steady
+        self._timer = self.create_timer(
+            self._tick_period,
+            guarded(self._watchdog, "the tick", self._tick),
+            clock=steady,
+            callback_group=self._sim_group,
         )
+        self._diag_timer = self.create_timer(
+            diagnostics.DIAGNOSTICS_PERIOD,
+            guarded(self._watchdog, "the diagnostics", self._publish_diagnostics),
+            clock=steady,
+            callback_group=self._sim_group,
+        )
+        self._watchdog.start()
         self.get_logger().info(
             f"{model} model at {self._rate:g} Hz, real_time_factor {self._factor:g}, "
             f"seed {self._seed}; predicted phase {self._prediction[0]}"
@@ -185,10 +218,11 @@ class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
             return "unknown", None
 
     def _apply_pending(self, now: float) -> None:
-        d = self._pending
-        if not d:
-            return
-        self._pending = PendingChanges()
+        with self._pending_lock:  # the parameter callbacks run on another thread
+            d = self._pending
+            if not d:
+                return
+            self._pending = PendingChanges()
         if d.recording_failed is not None:
             self._recording_failed(d.recording_failed)
         if d.params is not None:
@@ -305,6 +339,13 @@ class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
         self._output.spent(m, time.perf_counter() - t_out)
         return m
 
+    def _report_stuck(self, text: str) -> None:
+        """The watchdog's report (its own thread): an ERROR status on /diagnostics now."""
+        self._diag_pub.publish(
+            diagnostics.stuck_array(self.get_name(), self.get_fully_qualified_name(), text)
+        )
+        self.get_logger().error(f"stuck: {text}")
+
     def _ensure_clock_pub(self) -> None:
         if self._clock_pub is None:
             self._clock_pub = self.create_publisher(ClockMsg, "/clock", self._clock_qos)
@@ -345,7 +386,8 @@ class SimNode(ParametersMixin, RecordingMixin, DiagnosticsMixin, Node):
 
     # =========================================================================================
     def shutdown(self) -> None:
-        """Finish the recording and the population analysis thread (idempotent)."""
+        """Finish the recording, the population analysis and the watchdog (idempotent)."""
+        self._watchdog.stop()
         self._stop_recording()
         self._population.close()
 
@@ -373,10 +415,13 @@ def main(args: list[str] | None = None) -> int:
         with ros_process(argv) as proc:
             proc.node = node = SimNode()
             proc.finish = node.shutdown
-            executor = rclpy.executors.SingleThreadedExecutor()
+            executor = rclpy.executors.MultiThreadedExecutor(num_threads=EXECUTOR_THREADS)
             executor.add_node(node)
-            while not proc.stop and rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
+            try:
+                while not proc.stop and rclpy.ok():
+                    executor.spin_once(timeout_sec=0.1)
+            finally:  # the callbacks in progress complete before the node is finished
+                executor.shutdown(timeout_sec=30.0)
             if proc.stop:
                 node.get_logger().info(f"{proc.stop.signal_name}: shutting down")
     except (ParameterError, RosInitError) as exc:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 import unicodedata
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -39,6 +40,7 @@ from rclpy.parameter import Parameter
 
 from mc_ros.bag.parameter_events import type_name
 from mc_ros.core.params import PARAM_SPECS, ParameterError, Params, load_params
+from mc_ros.sim.stochastic import too_fast
 
 __all__ = [
     "MAX_COUNT",
@@ -59,6 +61,7 @@ __all__ = [
     "in_range",
     "UnknownParameterError",
     "ParametersMixin",
+    "unstreamable",
 ]
 
 #: Highest tick rate [Hz]: samples are published in batches, never with a timer per sample.
@@ -301,6 +304,12 @@ def in_range(value: float, fp_range: FloatingPointRange) -> bool:
     return lo <= value <= hi
 
 
+def unstreamable(model: str, p: Params) -> str:
+    """Why ``model`` cannot stream ``p`` live ("" when it can): for the stochastic kernel, a
+    molecule whose events recur too fast (:func:`mc_ros.sim.stochastic.too_fast`)."""
+    return too_fast(p) if model == "stochastic" else ""
+
+
 class UnknownParameterError(ParameterNotDeclaredException):
     """A name the node does not declare (``''`` included); the message names it. A subclass of
     rclpy's exception, so that the parameter services answer with this message."""
@@ -339,6 +348,9 @@ class ParametersMixin:
             self._params = Params.from_mapping(values, ignore=())
         except ParameterError as exc:
             raise ParameterError(f"initial parameters: {exc}") from None
+        why = unstreamable(model, self._params)
+        if why:
+            raise ParameterError(f"initial parameters refused: {why}")
         self._model = model
         self._seed = int(self.get_parameter("seed").value)
         self._rate = float(self.get_parameter("publish_rate").value)
@@ -346,6 +358,7 @@ class ParametersMixin:
         self._factor = float(self.get_parameter("real_time_factor").value)
         self._record_dir = str(self.get_parameter("record_dir").value)
         self._pending = PendingChanges(record=True if self.get_parameter("record").value else None)
+        self._pending_lock = threading.RLock()  # the tick takes the changes on another thread
         return model
 
     def _declare(self, name: str, entry: dict) -> Any:
@@ -426,12 +439,22 @@ class ParametersMixin:
         changes = {p.name: p.value for p in params if p.name in PARAM_SPECS}
         if changes:
             try:
-                (self._pending.params or self._params).replace(**changes)
+                with self._pending_lock:
+                    base = self._pending.params or self._params
+                new = base.replace(**changes)
             except ParameterError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
+            why = unstreamable(self._model, new)
+            if why:
+                text = ", ".join(f"{n} = {v!r}" for n, v in changes.items())
+                return SetParametersResult(successful=False, reason=f"{text} refused: {why}")
         return SetParametersResult(successful=True)
 
     def _post_set(self, params: list[Parameter]) -> None:
+        with self._pending_lock:
+            self._hold(params)
+
+    def _hold(self, params: list[Parameter]) -> None:
         pending = self._pending
         changes = {p.name: p.value for p in params if p.name in PARAM_SPECS}
         if changes:

@@ -46,6 +46,10 @@ class RecordingMixin:
         """The event goes in the bag at the stamp of the next sample (the change takes effect
         with the next sample computed). rclpy's bytes are only a fallback: they carry 8 bytes
         past the message and uninitialised padding, which strict CDR readers refuse."""
+        with self._recorder_lock:  # called on the parameter services' thread
+            self._write_parameter_event(msg)
+
+    def _write_parameter_event(self, msg) -> None:
         if self._recorder is None:
             return
         k = self._k + 1
@@ -67,7 +71,8 @@ class RecordingMixin:
     def _recording(self, write, *args) -> None:
         """Call a recorder method; a failure stops the recording, never the stream."""
         try:
-            write(*args)
+            with self._recorder_lock:
+                write(*args)
         except RecordingError as exc:
             self._recording_failed(str(exc))
 
@@ -108,7 +113,8 @@ class RecordingMixin:
                 parameter_events_qos=qos_from_rclpy(qos_profile_parameter_events),
                 encoder=self._encoder,
             )
-            self._recorder = rec
+            with self._recorder_lock:
+                self._recorder = rec
             rec.add_topic(
                 "/diagnostics",
                 "diagnostic_msgs/msg/DiagnosticArray",
@@ -123,7 +129,8 @@ class RecordingMixin:
         self.get_logger().info(f"recording to {path}")
 
     def _stop_recording(self) -> None:
-        rec, self._recorder = self._recorder, None
+        with self._recorder_lock:
+            rec, self._recorder = self._recorder, None
         if rec is None:
             return
         try:
@@ -135,7 +142,8 @@ class RecordingMixin:
 
     def _recording_failed(self, error: str) -> None:
         """Disk full, unwritable directory...: log, show on /diagnostics, record -> false."""
-        rec, self._recorder = self._recorder, None
+        with self._recorder_lock:
+            rec, self._recorder = self._recorder, None
         if rec is not None:
             try:
                 rec.close()

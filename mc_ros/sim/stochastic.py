@@ -49,10 +49,59 @@ from mc_ros.sim.layout import (
     OUT_Y,
 )
 
-__all__ = ["StochasticSimulator", "DEFAULT_MAX_STEP"]
+__all__ = ["StochasticSimulator", "DEFAULT_MAX_STEP", "MAX_MOLECULE_RATE", "too_fast"]
 
 #: Default accuracy setting of the stochastic kernel [s] (passes test_kernel_convergence).
 DEFAULT_MAX_STEP = 2.0e-4
+
+#: Highest rate [1/s] at which the events of one molecule may recur for a live stream: a motor
+#: stepping at v_u / sigma or v_b / sigma (it steps on to stall, then back and forth around
+#: it), a motor or a clutch cycling between free and attached at 1 / (1 / on + 1 / off). The
+#: kernel draws every event, some 1e7-1e8 per second of wall time, so one such molecule alone
+#: needs 10-100 s of computation per simulated second; far above it (sigma = 1e-300 m: 1e294
+#: steps per second) no simulated time passes at all and the stream stops.
+MAX_MOLECULE_RATE = 1e9
+
+
+def _cycle(on: float, off: float) -> float:
+    """Rate [1/s] of a free -> attached -> free cycle (0 when one side never happens)."""
+    if on <= 0 or off <= 0:
+        return 0.0
+    return 1.0 / (1.0 / on + 1.0 / off)
+
+
+def too_fast(p: Params, limit: float = MAX_MOLECULE_RATE) -> str:
+    """Why the stochastic kernel cannot stream ``p`` ("" when it can): a molecule's events
+    recur faster than ``limit`` [1/s] (see :data:`MAX_MOLECULE_RATE`); names the parameters."""
+    with np.errstate(all="ignore"):
+        rates = (
+            ("v_u / sigma", p.v_u / p.sigma, "a motor steps", "v_u", "sigma"),
+            ("v_b / sigma", p.v_b / p.sigma, "a motor steps back", "v_b", "sigma"),
+            (
+                "1 / (1 / omega_a + 1 / omega_d0)",
+                _cycle(p.omega_a, p.omega_d0),
+                "a motor binds and unbinds",
+                "omega_a",
+                "omega_d0",
+            ),
+            (
+                "1 / (1 / k_on + 1 / k_off)",
+                _cycle(p.k_on, p.k_off),
+                "a clutch binds and unbinds",
+                "k_on",
+                "k_off",
+            ),
+        )
+    if p.N_m == 0:
+        rates = rates[3:]
+    for text, rate, what, a, b in rates:
+        if not rate <= limit:
+            return (
+                f"{what} at {text} = {rate:.3g} 1/s ({a} = {getattr(p, a):g}, "
+                f"{b} = {getattr(p, b):g}): faster than the {limit:g} 1/s per molecule the "
+                "stochastic kernel can stream (it draws every event)"
+            )
+    return ""
 
 
 def _text(value) -> str:
