@@ -91,7 +91,7 @@ def describe(value) -> str:
 
 def corpus(short: bool) -> list[tuple[tuple[str, object], ...]]:
     """The cases, each a tuple of (name, value) set together."""
-    params = SHORT_PARAMS if short else MODEL_PARAMS + COUNTS + SETTINGS
+    params = SHORT_PARAMS if short else (*MODEL_PARAMS, *COUNTS, *SETTINGS)
     values = SHORT_VALUES if short else VALUES
     cases = [((name, v),) for name in params for v in values]
     return cases + list(SHORT_COMBINATIONS if short else COMBINATIONS)

@@ -12,12 +12,15 @@ stops the node with SIGINT (which finishes the bag) and reads the bag back. It p
 * the samples in the bag and the missing ones (gaps in the sample index: stamps are exactly
   evenly spaced, so ``(last - first) / period + 1 - count``), and whether the bag is complete;
 * the samples the subscriber received and the gaps among them;
-* the node's overruns and budget counts from its last /diagnostics.
+* the node's overruns and budget counts from its last /diagnostics;
+* with ``--contention N``: N busy processes at normal priority run meanwhile (the machine's
+  own load counts too: the load average at the start and at the end is printed), and the
+  largest RSS of the node's own child processes (the population analysis worker).
 
 The reference (issue 13, 2-core shared machine): 10 minutes, RSS +2.9 MB, 0 of 120,132 samples
 missing. The last line is the summary.
 
-    python bench/bench_soak.py [--minutes 10] [--warmup 30] [--every 10]
+    python bench/bench_soak.py [--minutes 10] [--warmup 30] [--every 10] [--contention 2]
 """
 
 from __future__ import annotations
@@ -47,6 +50,35 @@ def rss_mb(pid: int) -> float | None:
     except OSError:
         return None
     return None
+
+
+def loadavg() -> str:
+    try:
+        with open("/proc/loadavg") as f:
+            return " ".join(f.read().split()[:3])
+    except OSError:
+        return "?"
+
+
+def children_rss_mb(pid: int) -> float:
+    """Largest RSS [MB] among the processes whose parent is ``pid`` (0 when none)."""
+    out = 0.0
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as f:
+                ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid == pid:
+            out = max(out, rss_mb(int(d)) or 0.0)
+    return out
+
+
+def busy_processes(n: int) -> list[subprocess.Popen]:
+    """``n`` processes spinning at normal priority (CPU contention)."""
+    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
 
 
 def ros_env() -> dict[str, str]:
@@ -134,7 +166,9 @@ def read_recording(directory: Path) -> str:
     )
 
 
-def soak(minutes: float, warmup: float, every: float, tmp: Path, env: dict) -> str:
+def soak(
+    minutes: float, warmup: float, every: float, tmp: Path, env: dict, contention: int = 0
+) -> str:
     mon = Monitor()
     bags = tmp / "bags"
     bags.mkdir()
@@ -151,6 +185,8 @@ def soak(minutes: float, warmup: float, every: float, tmp: Path, env: dict) -> s
     log = open(tmp / "sim_node.log", "w")  # noqa: SIM115 - closed below
     proc = subprocess.Popen(argv, env=env, cwd=str(REPO), stdout=log, stderr=subprocess.STDOUT)
     rss0, rss, rc = None, [None], None
+    busy = busy_processes(contention)
+    load0, kids = loadavg(), 0.0
     try:
         mon.spin_until(lambda: len(mon.stamps) > 0, 120, "the first traction sample")
         mon.spin_for(warmup)
@@ -162,6 +198,7 @@ def soak(minutes: float, warmup: float, every: float, tmp: Path, env: dict) -> s
         while time.monotonic() < end and proc.poll() is None:
             mon.spin_for(min(every, max(0.0, end - time.monotonic())))
             rss.append(rss_mb(proc.pid))
+            kids = max(kids, children_rss_mb(proc.pid))
             if time.monotonic() >= next_line:
                 next_line += 60.0
                 print(
@@ -170,7 +207,11 @@ def soak(minutes: float, warmup: float, every: float, tmp: Path, env: dict) -> s
                     flush=True,
                 )
         diag = dict(mon.diag)
+        load1 = loadavg()
     finally:
+        for b in busy:
+            b.kill()
+            b.wait()
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
         try:
@@ -193,7 +234,8 @@ def soak(minutes: float, warmup: float, every: float, tmp: Path, env: dict) -> s
         f"{read_recording(bags)}; subscriber: {lost} of {received + lost} missing; "
         f"overruns {diag.get('overruns', '?')}, budget_exceeded "
         f"{diag.get('budget_exceeded', '?')}, output_capped {diag.get('output_capped', '?')}"
-        f"; exit status {rc}"
+        f"; contention {contention}, load {load0} -> {load1}, child processes' RSS max "
+        f"{kids:.0f} MB; exit status {rc}"
     )
 
 
@@ -204,6 +246,7 @@ def main(argv: list[str] | None = None) -> int:
         "--warmup", type=float, default=30.0, help="seconds before the RSS baseline is taken"
     )
     ap.add_argument("--every", type=float, default=10.0, help="RSS sampling period [s]")
+    ap.add_argument("--contention", type=int, default=0, help="busy processes meanwhile")
     a = ap.parse_args(argv)
     env = ros_env()
     adopt(env)
@@ -213,7 +256,9 @@ def main(argv: list[str] | None = None) -> int:
             f"(ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']})",
             flush=True,
         )
-        print("soak: " + soak(a.minutes, a.warmup, a.every, Path(tmp), env), flush=True)
+        print(
+            "soak: " + soak(a.minutes, a.warmup, a.every, Path(tmp), env, a.contention), flush=True
+        )
     return 0
 
 

@@ -1,8 +1,9 @@
 """sim_node under bad and extreme input (issue 13).
 
-Every value the ranges accept runs (slowly if need be) and a degenerate one is flagged on
-/diagnostics; a replaced non-finite value raises /diagnostics to WARN naming the signal; the
-services answer within 1 s at every accepted real_time_factor and answer a burst of 200;
+Every value the ranges accept runs (slowly if need be; unless a molecule's events would recur
+faster than the stochastic kernel can stream: refused naming the rate) and a degenerate one is
+flagged on /diagnostics; a replaced non-finite value raises /diagnostics to WARN naming the
+signal; the services answer within 1 s at every accepted real_time_factor and answer a burst of 200;
 a second node with the same name is flagged; bad names, ranges, strings, start arguments and a
 missing default preset are refused in one line that names what is wrong.
 
@@ -32,7 +33,7 @@ from sim_node_harness import ChildProcess, InProcessNode, NodeProcess
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
 from mc_ros.core.params import PARAM_SPECS, Params  # noqa: E402
-from mc_ros.ros.parameters import model_entries  # noqa: E402
+from mc_ros.ros.parameters import model_entries, unstreamable  # noqa: E402
 
 FLOAT_MAX = sys.float_info.max
 WARN, ERROR = DiagnosticStatus.WARN, DiagnosticStatus.ERROR
@@ -121,7 +122,13 @@ def run_value(live: InProcessNode, name: str, value) -> dict[str, str]:
     """Set ``name = value`` as the SetParameters service does, let the node run with it, set
     the start value back and ~/reset; the /diagnostics values seen while it ran."""
     start = live.node.get_parameter(name).value
+    why = unstreamable(live.node._model, live.node._params.replace(**{name: value}))
     r = live.set(name, value)
+    if why:  # beyond what the kernel can stream (sigma = 5e-324): refused, the stream goes on
+        assert not r.successful and why in r.reason, r.reason
+        k0 = int(live.values()["samples"])
+        live.spin_until(lambda: int(live.values()["samples"]) >= k0 + 3, 30, "the stream")
+        return live.values()
     assert r.successful, r.reason
     v = live.values()
     k0, b0 = int(v["samples"]), int(v["budget_exceeded"])

@@ -73,6 +73,7 @@ def _cycle(on: float, off: float) -> float:
 def too_fast(p: Params, limit: float = MAX_MOLECULE_RATE) -> str:
     """Why the stochastic kernel cannot stream ``p`` ("" when it can): a molecule's events
     recur faster than ``limit`` [1/s] (see :data:`MAX_MOLECULE_RATE`); names the parameters."""
+    rates: tuple[tuple[str, float, str, str, str], ...]
     with np.errstate(all="ignore"):
         rates = (
             ("v_u / sigma", p.v_u / p.sigma, "a motor steps", "v_u", "sigma"),
