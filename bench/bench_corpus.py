@@ -224,6 +224,7 @@ class Monitor:
         self.set_client = self.node.create_client(SetParameters, f"{node_name}/set_parameters")
         self.get_client = self.node.create_client(GetParameters, f"{node_name}/get_parameters")
         self.SetParameters, self.GetParameters = SetParameters, GetParameters
+        self.gone = lambda: False  #: true once the node has ended (no call waits for it)
 
     def _on_diag(self, msg) -> None:
         if msg.status and msg.status[0].hardware_id == self.node_name:
@@ -241,7 +242,7 @@ class Monitor:
     def spin_until(self, cond, timeout: float) -> bool:
         end = time.monotonic() + timeout
         while not cond():
-            if time.monotonic() > end:
+            if time.monotonic() > end or self.gone():
                 return False
             self.ex.spin_once(timeout_sec=0.02)
         return True
@@ -328,6 +329,9 @@ def run_case(mon: Monitor, case, original: dict, res: Result, a) -> None:
     if out is None:
         res.lines.append(f"  {what}: NO ANSWER after {dt:.1f} s")
         return
+    if mon.gone():
+        res.lines.append(f"  {what}: sim_node ended")
+        return
     ok = all(s for s, _ in out)
     reason = "; ".join(r for s, r in out if not s)[:110]
     rate = watch(mon, a.watch, res, what)
@@ -362,6 +366,8 @@ def run(a, tmp: Path, env: dict) -> tuple[bool, str]:
     log = open(log_path, "w")  # noqa: SIM115 - closed below
     argv = [sys.executable, "-m", "mc_ros.ros.node", "--ros-args", "-p", f"record_dir:={tmp}"]
     env = dict(env, PYTHONUNBUFFERED="1")
+    if a.node_path:  # another checkout's sim_node (a baseline side by side)
+        env["PYTHONPATH"] = os.pathsep.join([a.node_path, env.get("PYTHONPATH", "")])
     proc = subprocess.Popen(
         argv,
         env=env,
@@ -374,6 +380,7 @@ def run(a, tmp: Path, env: dict) -> tuple[bool, str]:
     rss = RssWatch(proc.pid, a.rss_limit)
     rss.start()
     mon = Monitor()
+    mon.gone = lambda: proc.poll() is not None
     res = Result()
     loads = [loadavg()]
     t_start = time.monotonic()
@@ -476,6 +483,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rss-limit", type=float, default=1200.0, help="watchdog ceiling [MB]")
     ap.add_argument("--data-limit", type=float, default=4096.0, help="RLIMIT_DATA [MB]")
     ap.add_argument("--list", action="store_true", help="print every case at the end")
+    ap.add_argument(
+        "--node-path", default="", help="run the sim_node of this checkout (a baseline)"
+    )
     ap.add_argument("-v", "--verbose", action="count", default=0, help="print cases as run")
     a = ap.parse_args(argv)
     env = loopback_env()
