@@ -302,6 +302,9 @@ class Result:
     low_rates: list[str] = field(default_factory=list)
     revert_rates: list[float] = field(default_factory=list)
     lines: list[str] = field(default_factory=list)
+    call_limit: float = LIMIT_S
+    rate_fraction: float = RATE_FRACTION
+    achieved: list[float] = field(default_factory=list)  #: the node's own factor after reverts
 
 
 def watch(mon: Monitor, seconds: float, res: Result, what: str) -> float:
@@ -317,7 +320,7 @@ def watch(mon: Monitor, seconds: float, res: Result, what: str) -> float:
 
 def note(res: Result, dt: float, what: str) -> None:
     res.max_latency = max(res.max_latency, dt)
-    if dt > LIMIT_S:
+    if dt > res.call_limit:
         res.slow_calls.append(f"{what}: {dt:.2f} s")
 
 
@@ -344,11 +347,15 @@ def run_case(mon: Monitor, case, original: dict, res: Result, a) -> None:
         mon.spin_for(a.settle_delay)
         rate2 = watch(mon, a.settle, res, f"the revert of {what}")
         res.revert_rates.append(rate2)
+        achieved = mon.diag.get("achieved_real_time_factor", "")
         line += f"; reverted in {dt2 * 1e3:.0f} ms, then {rate2:.0f} msg/s"
+        if achieved:
+            line += f" (node: achieved factor {achieved})"
+            res.achieved.append(float(achieved))
         if out2 is None or not all(s for s, _ in out2):
             line += " (REVERT REFUSED)"
             res.low_rates.append(f"{what}: revert refused")
-        elif rate2 < RATE_FRACTION * RATE:
+        elif rate2 < res.rate_fraction * RATE:
             res.low_rates.append(f"after the revert of {what}: {rate2:.0f} msg/s")
         if mon.diag.get("predicted_phase_population") is not None:
             line += f" [population {mon.diag.get('predicted_phase_population')}]"
@@ -381,7 +388,7 @@ def run(a, tmp: Path, env: dict) -> tuple[bool, str]:
     rss.start()
     mon = Monitor()
     mon.gone = lambda: proc.poll() is not None
-    res = Result()
+    res = Result(call_limit=a.call_limit, rate_fraction=a.rate_fraction)
     loads = [loadavg()]
     t_start = time.monotonic()
     try:
@@ -462,9 +469,10 @@ def run(a, tmp: Path, env: dict) -> tuple[bool, str]:
         f"{' -> '.join(loads[:: max(1, len(loads) // 4)] + [loadavg()])}; node RSS "
         f"{node_first:.0f} -> {rss.samples[-1][1] if rss.samples else 0:.0f} MB (peak "
         f"{peak_node:.0f}), other processes peak {peak_other:.0f} MB; slowest call "
-        f"{res.max_latency:.2f} s ({len(res.slow_calls)} over {LIMIT_S:g} s); rate after revert "
-        f"min {min(res.revert_rates, default=float('nan')):.0f} msg/s "
-        f"({len(res.low_rates)} below {RATE_FRACTION * RATE:.0f}); tracebacks {tracebacks}; "
+        f"{res.max_latency:.2f} s ({len(res.slow_calls)} over {res.call_limit:g} s); rate after "
+        f"revert min {min(res.revert_rates, default=float('nan')):.0f} msg/s "
+        f"({len(res.low_rates)} below {res.rate_fraction * RATE:.0f}; the node's achieved factor "
+        f"min {min(res.achieved, default=float('nan')):.3g}); tracebacks {tracebacks}; "
         f"exit status {rc}"
     )
     return ok, summary
@@ -483,6 +491,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rss-limit", type=float, default=1200.0, help="watchdog ceiling [MB]")
     ap.add_argument("--data-limit", type=float, default=4096.0, help="RLIMIT_DATA [MB]")
     ap.add_argument("--list", action="store_true", help="print every case at the end")
+    ap.add_argument(
+        "--call-limit", type=float, default=LIMIT_S, help="every call answered within [s]"
+    )
+    ap.add_argument(
+        "--rate-fraction",
+        type=float,
+        default=RATE_FRACTION,
+        help="the stream after each revert at >= this share of its rate",
+    )
     ap.add_argument(
         "--node-path", default="", help="run the sim_node of this checkout (a baseline)"
     )
