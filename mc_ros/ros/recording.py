@@ -66,7 +66,8 @@ class RecordingMixin:
             except ParameterError:  # a type our CDR writer does not cover
                 self._recorder.parameter_event_bytes(k, bytes(serialize_message(msg)))
         except RecordingError as exc:
-            self._pending.recording_failed = str(exc)
+            with self._pending_lock:
+                self._pending.recording_failed = str(exc)
 
     def _recording(self, write, *args) -> None:
         """Call a recorder method; a failure stops the recording, never the stream."""
