@@ -192,7 +192,11 @@ def _limit_data(limit_bytes: int):
 
 # -- the monitor --------------------------------------------------------------------------
 class Monitor:
-    """rclpy in this process: traction arrival times, /diagnostics, the parameter services."""
+    """rclpy in this process: traction arrival times, /diagnostics, the parameter services.
+
+    The stream is received by a node of its own context, spun by its own thread, so that the
+    service calls never wait behind a flood of samples (real_time_factor 1000) in one executor
+    (docs/node.md: call services from an executor that does not drink from the streams)."""
 
     def __init__(self, node_name: str = "/sim_node"):
         import rclpy
@@ -213,18 +217,31 @@ class Monitor:
         self.diag_levels: list[tuple[float, int, str]] = []
         self.node_name = node_name
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        self.node.create_subscription(
+        self.stream_ctx = rclpy.Context()
+        rclpy.init(context=self.stream_ctx, args=[])
+        self.stream_node = rclpy.create_node("mc_ros_bench_corpus_stream", context=self.stream_ctx)
+        self.stream_ex = SingleThreadedExecutor(context=self.stream_ctx)
+        self.stream_ex.add_node(self.stream_node)
+        self.stream_node.create_subscription(
             WrenchStamped,
             "/traction",
             lambda _m: self.arrivals.append(time.monotonic()),
             qos,
             raw=True,
         )
+        self._streaming = threading.Event()
+        self._streaming.set()
+        self._stream_thread = threading.Thread(target=self._spin_stream, daemon=True)
+        self._stream_thread.start()
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 10)
         self.set_client = self.node.create_client(SetParameters, f"{node_name}/set_parameters")
         self.get_client = self.node.create_client(GetParameters, f"{node_name}/get_parameters")
         self.SetParameters, self.GetParameters = SetParameters, GetParameters
         self.gone = lambda: False  #: true once the node has ended (no call waits for it)
+
+    def _spin_stream(self) -> None:
+        while self._streaming.is_set():
+            self.stream_ex.spin_once(timeout_sec=0.05)
 
     def _on_diag(self, msg) -> None:
         if msg.status and msg.status[0].hardware_id == self.node_name:
@@ -288,6 +305,11 @@ class Monitor:
         return [parameter_value_to_python(v) for v in res.values], dt
 
     def close(self) -> None:
+        self._streaming.clear()
+        self._stream_thread.join(5)
+        self.stream_ex.shutdown()
+        self.stream_node.destroy_node()
+        self.rclpy.try_shutdown(context=self.stream_ctx)
         self.ex.shutdown()
         self.node.destroy_node()
         self.rclpy.try_shutdown(context=self.ctx)
