@@ -25,7 +25,6 @@ from conftest import REPO_ROOT
 from mc_ros.core.population import analyse
 from mc_ros.core.population import operators as pop_operators
 from mc_ros.core.population.background import BackgroundAnalysis
-from mc_ros.core.population.grid import MAX_BLOCKS
 from mc_ros.ros.parameters import model_defaults
 from mc_ros.ros.watchdog import Watchdog
 from mc_ros.sim.stochastic import MAX_MOLECULE_RATE, too_fast
@@ -48,8 +47,7 @@ def test_population_grid_beyond_its_budget_is_refused_at_once(change, names):
     res = analyse(BASE.replace(**change))
     assert time.monotonic() - t0 < 5.0
     assert res["phase"] == "NFP" and res["fixed_point"] is None
-    assert names in res["error"] and "exceeds the grid" in res["error"], res["error"]
-    assert f"at most {MAX_BLOCKS} steps" in res["error"]
+    assert res["error"].startswith(names) and "exceeds the grid" in res["error"], res["error"]
 
 
 def test_population_operator_cache_is_bounded(monkeypatch):
@@ -124,7 +122,8 @@ def test_molecules_faster_than_the_kernel_can_stream_are_named():
     why = too_fast(BASE.replace(sigma=1e-300))
     assert "v_u / sigma" in why and "sigma = 1e-300" in why and f"{MAX_MOLECULE_RATE:g}" in why
     assert "v_u / sigma = inf" in too_fast(BASE.replace(sigma=5e-324))
-    assert "omega_a" in too_fast(BASE.replace(omega_a=1e12, omega_d0=1e12))
+    assert "omega_a" in too_fast(BASE.replace(omega_a=1e13, omega_d0=1e13))
+    assert too_fast(BASE.replace(k_on=1e10, k_off=1e10)) == ""  # runs slowly (test_node)
     assert "k_on" in too_fast(BASE.replace(k_on=1e300, k_off=1e300))
     assert too_fast(BASE.replace(k_off=0.0)) == ""
     assert too_fast(BASE.replace(omega_a=1.7e308)) == ""  # binds at once, unbinds at omega_d0

@@ -57,10 +57,11 @@ DEFAULT_MAX_STEP = 2.0e-4
 #: Highest rate [1/s] at which the events of one molecule may recur for a live stream: a motor
 #: stepping at v_u / sigma or v_b / sigma (it steps on to stall, then back and forth around
 #: it), a motor or a clutch cycling between free and attached at 1 / (1 / on + 1 / off). The
-#: kernel draws every event, some 1e7-1e8 per second of wall time, so one such molecule alone
-#: needs 10-100 s of computation per simulated second; far above it (sigma = 1e-300 m: 1e294
-#: steps per second) no simulated time passes at all and the stream stops.
-MAX_MOLECULE_RATE = 1e9
+#: kernel draws every event, some 1e7-1e8 per second of wall time, so one sample (5 ms at
+#: 200 Hz) of one such molecule takes a minute or more to compute; below it the stream runs
+#: slowly (k_on = k_off = 1e10 1/s: ~1 sample per second, flagged on /diagnostics), far above
+#: it no simulated time passes at all (sigma = 1e-300 m: 1e294 steps per second).
+MAX_MOLECULE_RATE = 1e12
 
 
 def _cycle(on: float, off: float) -> float:

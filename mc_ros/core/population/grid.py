@@ -48,6 +48,7 @@ __all__ = [
     "DYN_REFINE",
     "N_CLUTCH",
     "MAX_BLOCKS",
+    "MAX_DYNAMIC_BLOCKS",
     "MAX_DENSE_CELLS",
     "lattice_steps",
     "check_dense_size",
@@ -71,6 +72,8 @@ N_CLUTCH = 240  #: clutch cells at resolution 1 (steady-state grid)
 #: of ~M_PER_SIGMA cells per step, so an extension range of 1e20 steps (f_s = 1e12 N, or
 #: sigma = 1e-300 m) would otherwise be a grid of 1e21 cells, allocated until memory runs out.
 MAX_BLOCKS = 400
+#: The same for the two-sided grids of the time integration (sparse: ~60 cells per step)
+MAX_DYNAMIC_BLOCKS = 2000
 #: Most cells of a Jacobian that is built dense (the eigenvalue survey): its memory grows with
 #: the square (2000 cells: 32 MB) and the time of the eigenvalue solve with the cube (~20 s at
 #: 1800 cells on a busy 2-core machine).
@@ -127,16 +130,13 @@ def stall_extension(p):
     return p.f_s / p.kappa_m
 
 
-def lattice_steps(what: str, extension: float, sigma: float) -> int:
+def lattice_steps(what: str, extension: float, sigma: float, limit: int = MAX_BLOCKS) -> int:
     """ceil(extension / sigma): the lattice steps a motor grid needs to span ``extension`` [m];
-    a :class:`PopulationError` naming ``what`` when that exceeds :data:`MAX_BLOCKS` (or is not
-    a number: an extension or a step size that over- or underflows)."""
+    a :class:`PopulationError` naming ``what`` when that exceeds ``limit`` steps (or is not a
+    number: an extension or a step size that over- or underflows)."""
     steps = extension / sigma
-    if not 0 <= steps <= MAX_BLOCKS:
-        raise PopulationError(
-            f"{what}: motor extension range {extension:.3g} m = {steps:.3g} steps of "
-            f"sigma = {sigma:.3g} m exceeds the grid (at most {MAX_BLOCKS} steps)"
-        )
+    if not 0 <= steps <= limit:
+        raise PopulationError(f"{what}: motor extension range {extension:.3g} m exceeds the grid")
     return int(math.ceil(steps))
 
 

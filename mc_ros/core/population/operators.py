@@ -22,6 +22,7 @@ from mc_ros.core.population.grid import (
     LAYER_FRACTION,
     LAYER_RATIO,
     M_PER_SIGMA,
+    MAX_DYNAMIC_BLOCKS,
     N_CLUTCH,
     Grid,
     _stencils,
@@ -169,7 +170,7 @@ def motor_range(p: Params, V: float) -> tuple[int, int]:
         Y = math.log1p(HAZARD_CUT * c * abs(V) / p.omega_d0) / c
     else:
         Y = 0.0
-    k_lo = max(1, lattice_steps("v_u/omega_d0 (with f_d, kappa_m)", Y, p.sigma))
+    k_lo = max(1, lattice_steps("v_u/omega_d0", Y, p.sigma))
     k_hi = lattice_steps("f_s/kappa_m (stall)", stall_extension(p), p.sigma) + 1
     return k_lo, k_hi
 
@@ -215,8 +216,11 @@ def dynamic_operators(
     M = max(2, int(round(M_PER_SIGMA * resolution)))
     c = p.kappa_m / p.f_d
     Y = math.log1p(HAZARD_CUT * c * V_max / p.omega_d0) / c
-    k_lo = max(2, lattice_steps("v_u/omega_d0 (with f_d, kappa_m)", Y, p.sigma))
-    k_hi = lattice_steps("f_s/kappa_m (stall) + slip", stall_extension(p) + Y, p.sigma) + 1
+    k_lo = max(2, lattice_steps("v_u/omega_d0", Y, p.sigma, MAX_DYNAMIC_BLOCKS))
+    k_hi = (
+        lattice_steps("f_s/kappa_m (stall)", stall_extension(p) + Y, p.sigma, MAX_DYNAMIC_BLOCKS)
+        + 1
+    )
     if refine:
         h, r = 1.0 / M, LAYER_RATIO ** (1 / resolution)
         geo, w = [], min(refine / resolution, h)
