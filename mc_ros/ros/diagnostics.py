@@ -35,6 +35,7 @@ from mc_ros.core.population.background import BackgroundAnalysis
 from mc_ros.core.theory import get_theory
 from mc_ros.ros.budget import PublishBudget
 from mc_ros.ros.recording import NodeRecorder
+from mc_ros.ros.watchdog import Watchdog
 from mc_ros.sim import Simulator
 from mc_ros.sim.pacing import Pacer
 
@@ -44,6 +45,7 @@ __all__ = [
     "jitter_percentiles",
     "degenerate",
     "status",
+    "stuck_array",
     "Predictions",
     "RunState",
     "NodeDiagnostics",
@@ -73,6 +75,7 @@ class Period:
     simulation_error: str = ""
     new_output_capped: int = 0  #: ticks whose batch was cut to the publishing budget
     max_output: int = 0  #: samples a tick may put out (publishing budget)
+    stuck: str = ""  #: callbacks that did not return within the watchdog's limit
 
 
 def jitter_percentiles(jitter: list[float]) -> tuple[float, float]:
@@ -157,6 +160,8 @@ def _rules(p: Period) -> list[tuple[str, str, bool]]:
         )
     if p.regime == "runaway":
         out.append(("warn", "runaway regime (clutches slipping)", False))
+    if p.stuck:
+        out.append(("error", f"stuck: {p.stuck}", True))
     if p.simulation_error:
         out.append(("error", f"simulation failed: {p.simulation_error}", False))
     if p.recording_error:
@@ -186,11 +191,28 @@ _DIAG_LEVEL = {
 }
 
 
+def stuck_array(name: str, fqn: str, text: str) -> DiagnosticArray:
+    """The ERROR status the watchdog publishes while a callback is stuck (``text``: what, for
+    how long), for node ``name`` (fully qualified ``fqn``), stamped with the wall clock."""
+    entry = DiagnosticStatus(
+        level=DiagnosticStatus.ERROR,
+        name=f"{name}: simulation",
+        message=f"stuck: {text}",
+        hardware_id=fqn,
+        values=[KeyValue(key="stuck", value=text)],
+    )
+    msg = DiagnosticArray(status=[entry])
+    t = time.time_ns()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = t // 1_000_000_000, t % 1_000_000_000
+    return msg
+
+
 class Predictions:
     """What the theories of :mod:`mc_ros.core.theory` predict for the current parameters: the
     paper's linear analysis (``meanfield``, at once) and the population model (``population``,
-    off the caller's thread in a
-    :class:`~mc_ros.core.population.background.BackgroundAnalysis`).
+    off the caller's thread, in the worker process of a
+    :class:`~mc_ros.core.population.background.BackgroundAnalysis` with its time and memory
+    budgets).
 
     ``logger``: where a failed analysis is said."""
 
@@ -244,7 +266,7 @@ class Predictions:
         }
 
     def close(self) -> None:
-        """Wait for the population analysis thread (shutdown)."""
+        """Stop the population analysis and its worker process (shutdown)."""
         self.population.close()
 
 
@@ -268,7 +290,9 @@ class NodeDiagnostics:
     ``node``: the rclpy node (its name, logger, clock and graph); ``publisher``: of
     /diagnostics; ``model``, ``publish_rate`` [Hz], ``tick_budget_s`` [s]: fixed settings; the
     node's ``sim``, ``pacer``, ``encoder``, ``output`` (publishing budget), ``recorder`` and
-    ``predictions``, read each period; ``tick_jitter``: the node's list of tick jitters [s]."""
+    ``predictions``, read each period; ``tick_jitter``: the node's list of tick jitters [s];
+    ``watchdog``: the node's :class:`~mc_ros.ros.watchdog.Watchdog` (the callbacks that were
+    stuck, ERROR for the period; :meth:`report_stuck` says what is stuck now)."""
 
     def __init__(
         self,
@@ -285,6 +309,7 @@ class NodeDiagnostics:
         recorder: NodeRecorder,
         predictions: Predictions,
         tick_jitter: list[float],
+        watchdog: Watchdog,
     ):
         self._node = node
         self._pub = publisher
@@ -298,6 +323,7 @@ class NodeDiagnostics:
         self._recorder = recorder
         self._predictions = predictions
         self._tick_jitter = tick_jitter
+        self._watchdog = watchdog
         self._last_overruns = 0
         self._last_capped = 0
         self._last_budget_exceeded = 0
@@ -369,12 +395,20 @@ class NodeDiagnostics:
         last, self._last_nonfinite = self._last_nonfinite, now
         return {k: v - last.get(k, 0) for k, v in now.items() if v > last.get(k, 0)}
 
+    def report_stuck(self, text: str) -> None:
+        """The watchdog's report (called on its own thread while the diagnostics timer waits
+        behind a stuck callback): an ERROR status on /diagnostics now, and in the log."""
+        node = self._node
+        self._pub.publish(stuck_array(node.get_name(), node.get_fully_qualified_name(), text))
+        node.get_logger().error(f"stuck: {text}")
+
     def publish(self, run: RunState, t0_ns: int) -> None:
         """Publish (and record) the status of the period that ends now; ``t0_ns``: the stamp
         origin (the recorded message's log time before the first sample)."""
         node = self._node
         self.check_duplicates()
         values = self.values(run)
+        values["stuck"] = stuck = self._watchdog.stalls()
         overruns, budget = self._pacer.overruns, self._sim.budget_exceeded
         capped = self._output.capped
         level, message, warning = status(
@@ -395,6 +429,7 @@ class NodeDiagnostics:
                 simulation_error=run.simulation_error,
                 new_output_capped=capped - self._last_capped,
                 max_output=self._output.max_samples,
+                stuck=stuck,
             )
         )
         self._last_overruns, self._last_budget_exceeded = overruns, budget

@@ -27,6 +27,7 @@ import rclpy
 import rclpy.executors
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException
@@ -52,6 +53,7 @@ from mc_ros.ros.parameters import (  # noqa: F401 - DEFAULT_STOCHASTIC_PRESET, M
 )
 from mc_ros.ros.rclpy_private import ExplainingNode, on_parameter_event, start_overrides
 from mc_ros.ros.recording import NodeRecorder
+from mc_ros.ros.watchdog import Watchdog, guarded
 from mc_ros.sim import make_simulator
 from mc_ros.sim.pacing import Pacer
 from mc_ros.util.cli import EXIT_INTERRUPTED, console_main
@@ -67,6 +69,10 @@ OUTPUT_BUDGET_FRACTION = 0.8
 #: Requests ~/reset and ~/pause queue before DDS drops the oldest (a burst of this many is
 #: answered; a client must size its own queue for its responses too).
 SERVICE_QUEUE_DEPTH = 1000
+#: Threads of the executor: the simulation's callbacks (tick, ~/reset, ~/pause, diagnostics)
+#: take turns in one callback group, the parameter services run in the node's default group
+#: beside them, so they answer even while a tick is stuck.
+EXECUTOR_THREADS = 2
 #: Wall-clock budget [s] of the start-up warm-up step (numba compile or cache load included).
 WARM_UP_BUDGET = 2.0
 
@@ -74,12 +80,13 @@ WARM_UP_BUDGET = 2.0
 class SimNode(ExplainingNode):
     """The real-time simulation node (see module docstring and docs/node.md).
 
-    It owns three parts, each given what it uses: :attr:`gate`
+    It owns four parts, each given what it uses: :attr:`gate`
     (:class:`~mc_ros.ros.parameters.ParameterGate`: declarations, checks, pending changes),
-    :attr:`recorder` (:class:`~mc_ros.ros.recording.NodeRecorder`) and :attr:`diagnostics`
+    :attr:`recorder` (:class:`~mc_ros.ros.recording.NodeRecorder`), :attr:`diagnostics`
     (:class:`~mc_ros.ros.diagnostics.NodeDiagnostics`, with the theories' predictions in
-    :attr:`predictions`). The node itself keeps the run: simulator, pacing, stamps, the tick
-    and the services."""
+    :attr:`predictions`) and :attr:`watchdog` (:class:`~mc_ros.ros.watchdog.Watchdog`: the
+    simulation's callbacks that have not returned, reported through the diagnostics). The
+    node itself keeps the run: simulator, pacing, stamps, the tick and the services."""
 
     def __init__(self, **kwargs: Any):
         super().__init__(NODE_NAME, **kwargs)
@@ -130,9 +137,25 @@ class SimNode(ExplainingNode):
         self._clock_pub: Publisher | None = None
 
         # ---- services ----------------------------------------------------------------------------
+        # the simulation's callbacks take turns in one group (the parameter services, in the
+        # node's default group, answer beside them); each runs under the watchdog
+        self._sim_group = MutuallyExclusiveCallbackGroup()
+        self.watchdog = watchdog = Watchdog(self._report_stuck)
         srv_qos = QoSProfile(depth=SERVICE_QUEUE_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_service(Trigger, "~/reset", self._on_reset, qos_profile=srv_qos)
-        self.create_service(SetBool, "~/pause", self._on_pause, qos_profile=srv_qos)
+        self.create_service(
+            Trigger,
+            "~/reset",
+            guarded(watchdog, "~/reset", self._on_reset),
+            qos_profile=srv_qos,
+            callback_group=self._sim_group,
+        )
+        self.create_service(
+            SetBool,
+            "~/pause",
+            guarded(watchdog, "~/pause", self._on_pause),
+            qos_profile=srv_qos,
+            callback_group=self._sim_group,
+        )
 
         # ---- the run: stamps, pacing, budgets; recording and diagnostics -------------------------
         self._k = 0  # global sample index of the last published sample (stamps continue)
@@ -173,16 +196,26 @@ class SimNode(ExplainingNode):
             recorder=self.recorder,
             predictions=self.predictions,
             tick_jitter=self._tick_jitter,
+            watchdog=watchdog,
         )
         if gate.real_time_factor != 1.0:
             self._ensure_clock_pub()
 
         # ---- timers ------------------------------------------------------------------------------
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._timer = self.create_timer(self._tick_period, self._tick, clock=steady)
-        self._diag_timer = self.create_timer(
-            diagnostics.DIAGNOSTICS_PERIOD, self._publish_diagnostics, clock=steady
+        self._timer = self.create_timer(
+            self._tick_period,
+            guarded(watchdog, "the tick", self._tick),
+            clock=steady,
+            callback_group=self._sim_group,
         )
+        self._diag_timer = self.create_timer(
+            diagnostics.DIAGNOSTICS_PERIOD,
+            guarded(watchdog, "the diagnostics", self._publish_diagnostics),
+            clock=steady,
+            callback_group=self._sim_group,
+        )
+        watchdog.start()
         # The population theory's prediction takes ~0.15 s (off the tick): the first line says
         # the paper's at once, the tick logs the population's beside it when it is ready.
         self._start_prediction_logged = False
@@ -212,6 +245,10 @@ class SimNode(ExplainingNode):
 
     def _publish_diagnostics(self) -> None:
         self.diagnostics.publish(self.run_state(), self._t0)
+
+    def _report_stuck(self, text: str) -> None:
+        """The watchdog's report (its own thread): an ERROR status on /diagnostics now."""
+        self.diagnostics.report_stuck(text)
 
     def _log_start_prediction(self) -> None:
         """Once the population analysis of the start parameters is done: say it, beside the
@@ -403,7 +440,8 @@ class SimNode(ExplainingNode):
 
     # =========================================================================================
     def shutdown(self) -> None:
-        """Finish the recording and the population analysis thread (idempotent)."""
+        """Finish the recording, the population analysis and the watchdog (idempotent)."""
+        self.watchdog.stop()
         self.recorder.stop()
         self.predictions.close()
 
@@ -434,10 +472,13 @@ def main(args: list[str] | None = None) -> int:
         with ros_process(argv, stop) as proc:
             proc.node = node = SimNode()
             proc.finish = node.shutdown
-            executor = rclpy.executors.SingleThreadedExecutor()
+            executor = rclpy.executors.MultiThreadedExecutor(num_threads=EXECUTOR_THREADS)
             executor.add_node(node)
-            while not proc.stop and rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
+            try:
+                while not proc.stop and rclpy.ok():
+                    executor.spin_once(timeout_sec=0.1)
+            finally:  # the callbacks in progress complete before the node is finished
+                executor.shutdown(timeout_sec=30.0)
             if proc.stop:
                 node.get_logger().info(f"{proc.stop.signal_name}: shutting down")
     except KeyboardInterrupt:  # SIGINT before our handlers were in place

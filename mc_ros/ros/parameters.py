@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 import unicodedata
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -43,6 +44,7 @@ from rclpy.parameter import Parameter
 from mc_ros.bag.parameter_events import type_name
 from mc_ros.core.params import PARAM_SPECS, ParameterError, Params, load_params
 from mc_ros.sim import MODELS as SIM_MODELS
+from mc_ros.sim.stochastic import too_fast
 from mc_ros.util.errors import McRosError
 
 __all__ = [
@@ -63,6 +65,7 @@ __all__ = [
     "in_range",
     "UnknownParameterError",
     "ParameterGate",
+    "unstreamable",
 ]
 
 #: Highest tick rate [Hz]: samples are published in batches, never with a timer per sample.
@@ -285,6 +288,12 @@ def in_range(value: float, fp_range: FloatingPointRange) -> bool:
     return lo <= value <= hi
 
 
+def unstreamable(model: str, p: Params) -> str:
+    """Why ``model`` cannot stream ``p`` live ("" when it can): for the stochastic kernel, a
+    molecule whose events recur too fast (:func:`mc_ros.sim.stochastic.too_fast`)."""
+    return too_fast(p) if model == "stochastic" else ""
+
+
 class UnknownParameterError(McRosError, ParameterNotDeclaredException):
     """A name the node does not declare (``''`` included); the message names it. A subclass of
     rclpy's exception, so that the parameter services answer with this message."""
@@ -308,7 +317,10 @@ class ParameterGate:
     refused), on-set (exact ranges, control characters, the model's own checks) and post-set
     (the pending changes) callbacks; :meth:`explain` words the refusals of rclpy's descriptor
     check. The node applies the pending changes and reports what it applied
-    (:attr:`params`)."""
+    (:attr:`params`).
+
+    The parameter services run on another thread of the executor than the tick: the pending
+    changes are read and replaced under :attr:`lock`."""
 
     def __init__(self, node: Node, start: Mapping[str, Parameter]):
         self._node = node
@@ -323,6 +335,7 @@ class ParameterGate:
         self.real_time_factor = 1.0
         self.record_dir = ""
         self.pending = PendingChanges()
+        self.lock = threading.RLock()  #: guards :attr:`pending` (the tick takes it elsewhere)
 
     # ---- declaration --------------------------------------------------------------------------
     def declare(self) -> str:
@@ -344,6 +357,9 @@ class ParameterGate:
             self.params = Params.from_mapping(values, ignore=())
         except ParameterError as exc:
             raise ParameterError(f"initial parameters: {exc}") from None
+        why = unstreamable(model, self.params)
+        if why:
+            raise ParameterError(f"initial parameters refused: {why}")
         self.model = model
         self.seed = int(node.get_parameter("seed").value)
         self.publish_rate = float(node.get_parameter("publish_rate").value)
@@ -443,12 +459,22 @@ class ParameterGate:
         changes = {p.name: p.value for p in params if p.name in PARAM_SPECS}
         if changes:
             try:
-                (self.pending.params or self.params).replace(**changes)
+                with self.lock:
+                    base = self.pending.params or self.params
+                new = base.replace(**changes)
             except ParameterError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
+            why = unstreamable(self.model, new)
+            if why:
+                text = ", ".join(f"{n} = {v!r}" for n, v in changes.items())
+                return SetParametersResult(successful=False, reason=f"{text} refused: {why}")
         return SetParametersResult(successful=True)
 
     def _post_set(self, params: list[Parameter]) -> None:
+        with self.lock:
+            self._hold(params)
+
+    def _hold(self, params: list[Parameter]) -> None:
         pending, log = self.pending, self._node.get_logger()
         changes = {p.name: p.value for p in params if p.name in PARAM_SPECS}
         if changes:
@@ -471,7 +497,8 @@ class ParameterGate:
     # ---- changes made by the node itself ------------------------------------------------------
     def take_pending(self) -> PendingChanges:
         """The changes accepted since the last call (applied by the node at a tick)."""
-        pending, self.pending = self.pending, PendingChanges()
+        with self.lock:
+            pending, self.pending = self.pending, PendingChanges()
         return pending
 
     def set_model_values(self, p: Params, names: Iterable[str]) -> None:
@@ -481,17 +508,20 @@ class ParameterGate:
 
     def drop_pending_params(self) -> None:
         """Forget the pending model parameters (the simulator refused them)."""
-        self.pending.params = None
-        self.pending.param_names = set()
+        with self.lock:
+            self.pending.params = None
+            self.pending.param_names = set()
 
     def record_off(self) -> None:
         """Set ``record`` back to false (a recording failed) without a pending restart."""
-        self.pending.record = None
+        with self.lock:
+            self.pending.record = None
         try:
             self._node.set_parameters([Parameter("record", Parameter.Type.BOOL, False)])
         except Exception as exc:  # noqa: BLE001
             self._node.get_logger().warning(f"could not reset 'record': {exc}")
-        self.pending.record = None
+        with self.lock:
+            self.pending.record = None
 
 
 def _is_integer(p: Parameter | None) -> bool:

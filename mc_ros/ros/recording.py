@@ -10,6 +10,7 @@ on.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -51,6 +52,9 @@ class NodeRecorder:
     and metadata; ``encoder``: the node's stream encoder (the bag reuses its bytes); the QoS
     profiles of the streams, /diagnostics and /clock as published; ``record_off``: called when
     a recording fails, to set the ``record`` parameter back to false.
+
+    Thread-safe: the tick writes the samples while the parameter services (in another
+    callback group of the executor) write the parameter events; one lock orders the writes.
     """
 
     def __init__(
@@ -77,6 +81,7 @@ class NodeRecorder:
         self.error = ""  #: the last recording failure ("" = none), shown on /diagnostics
         #: a failure inside a parameter callback, handled at the next tick (:meth:`take_deferred`)
         self._deferred: str | None = None
+        self._lock = threading.RLock()  # parameter events arrive on another thread
 
     @property
     def active(self) -> bool:
@@ -120,7 +125,8 @@ class NodeRecorder:
                 parameter_events_qos=qos_from_rclpy(qos_profile_parameter_events),
                 encoder=self._encoder,
             )
-            self._rec = rec
+            with self._lock:
+                self._rec = rec
             rec.add_topic(
                 "/diagnostics",
                 "diagnostic_msgs/msg/DiagnosticArray",
@@ -136,7 +142,8 @@ class NodeRecorder:
 
     def stop(self) -> None:
         """Finish the bag (idempotent)."""
-        rec, self._rec = self._rec, None
+        with self._lock:
+            rec, self._rec = self._rec, None
         if rec is None:
             return
         try:
@@ -148,7 +155,8 @@ class NodeRecorder:
 
     def failed(self, error: str) -> None:
         """Disk full, unwritable directory...: log, show on /diagnostics, record -> false."""
-        rec, self._rec = self._rec, None
+        with self._lock:
+            rec, self._rec = self._rec, None
         if rec is not None:
             try:
                 rec.close()
@@ -163,13 +171,15 @@ class NodeRecorder:
     def take_deferred(self) -> str | None:
         """A failure met inside a parameter callback (None if none); handle it with
         :meth:`failed` outside the callback."""
-        error, self._deferred = self._deferred, None
+        with self._lock:
+            error, self._deferred = self._deferred, None
         return error
 
     # ---- writes (a failure stops the recording, never the stream) -------------------------------
     def _guard(self, write: Callable[..., Any], *args: Any) -> None:
         try:
-            write(*args)
+            with self._lock:
+                write(*args)
         except RecordingError as exc:
             self.failed(str(exc))
 
@@ -209,6 +219,10 @@ class NodeRecorder:
         the next sample computed). rclpy's bytes are only a fallback: they carry 8 bytes past
         the message and uninitialised padding, which strict CDR readers refuse. Called inside a
         parameter callback: a failure is deferred (:meth:`take_deferred`)."""
+        with self._lock:
+            self._write_parameter_event(msg, k)
+
+    def _write_parameter_event(self, msg: ParameterEvent, k: int) -> None:
         rec = self._rec
         if rec is None:
             return
