@@ -182,7 +182,7 @@ def test_unstreamable_start_value_ends_the_node_with_one_line(ros_env):
     rc = node.wait(timeout=60)
     out = node.output()
     assert rc == 2, out
-    assert "sim_node: initial parameters refused: a motor steps at v_u / sigma" in out, out
+    assert "sim_node: error: initial parameters refused: a motor steps at v_u / sigma" in out, out
     assert "Traceback" not in out
 
 
