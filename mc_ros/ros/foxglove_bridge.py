@@ -38,6 +38,7 @@ from concurrent.futures import TimeoutError as FutureTimeout
 from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import CallbackGroup
 from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -77,10 +78,10 @@ def msgtype_of(cls: Any) -> str:
 class _Executor:
     """Runs functions on the node's executor: callers on other threads wait for the result."""
 
-    def __init__(self, node: Node):
+    def __init__(self, node: Node, callback_group: CallbackGroup | None = None):
         self._jobs: queue.SimpleQueue = queue.SimpleQueue()
         self._closed = False
-        self._guard = node.create_guard_condition(self._drain)
+        self._guard = node.create_guard_condition(self._drain, callback_group)
         self._node = node
 
     def _drain(self) -> None:
@@ -189,9 +190,10 @@ class FoxgloveBridge:
         address: str,
         port: int,
         backlog: int,
+        callback_group: CallbackGroup | None = None,
     ):
         self.node = node
-        self._executor = _Executor(node)
+        self._executor = _Executor(node, callback_group)
         #: the node's key of a publisher (``n_m``, ``/diagnostics``) -> resolved topic
         self._topic = {key: pub.topic_name for key, pub in publishers.items()}
         channels = {pub.topic_name: msgtype_of(pub.msg_type) for pub in publishers.values()}
@@ -286,13 +288,16 @@ def start(
     *,
     services: Sequence[Service],
     publish_rate: float,
+    callback_group: CallbackGroup | None = None,
 ) -> FoxgloveBridge | None:
     """The node's Foxglove server when its parameter ``foxglove`` is true, else None.
 
     ``publishers``: the node's key of each publisher (``n_m`` ... ``traction`` as in its
     batches, ``/diagnostics``) -> the rclpy publisher; ``services``: the services offered to
     the clients (sim_node: ``~/reset``, ``~/pause``); ``publish_rate`` [Hz]: sizes each
-    client's backlog. When the server cannot start (the port is taken, an address that is not
+    client's backlog; ``callback_group``: where the clients' requests run on the node's
+    executor (sim_node: the group of its tick, so a request never runs beside a tick). When
+    the server cannot start (the port is taken, an address that is not
     this machine's) a :class:`ParameterError` says so, which ends sim_node at start with one
     line and exit status 2."""
     if not bool(node.get_parameter("foxglove").value):
@@ -302,7 +307,13 @@ def start(
     log = node.get_logger()
     try:
         bridge = FoxgloveBridge(
-            node, publishers, services, address, port, _backlog(publishers, publish_rate)
+            node,
+            publishers,
+            services,
+            address,
+            port,
+            _backlog(publishers, publish_rate),
+            callback_group,
         )
     except FoxgloveError as exc:  # at start: one line, exit status 2, as a bad parameter
         raise ParameterError(f"foxglove_address/foxglove_port: {exc}") from None
