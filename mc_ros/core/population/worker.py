@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import pickle
+import signal
 import struct
 import sys
 from typing import IO, Any
@@ -63,6 +64,9 @@ def _limit_memory(limit: int) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # Ctrl-C in a terminal reaches the whole process group: the worker leaves its ending to
+    # its parent (stdin closes, or it is killed) and prints no traceback of its own
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     args = sys.argv[1:] if argv is None else argv
     limit = int(args[0]) if args else 0
     nice = int(args[1]) if len(args) > 1 else 0
@@ -92,7 +96,10 @@ def main(argv: list[str] | None = None) -> int:
             }
         except Exception as exc:  # noqa: BLE001 - reported in the document, never raised
             res = {"phase": "NFP", "fixed_point": None, "error": str(exc)}
-        write_frame(out, res)
+        try:
+            write_frame(out, res)
+        except BrokenPipeError:  # the parent has gone (it ended, or dropped this worker):
+            os._exit(0)  # no flush at exit into the closed pipe, no message
 
 
 if __name__ == "__main__":
