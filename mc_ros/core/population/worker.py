@@ -13,6 +13,7 @@ Only the protocol uses the process's stdout (anything printed goes to stderr).
 
 from __future__ import annotations
 
+import errno
 import os
 import pickle
 import signal
@@ -88,18 +89,34 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         try:
             res = get_theory(name).analyse(p).to_json()
-        except MemoryError:
-            res = {
-                "phase": "NFP",
-                "fixed_point": None,
-                "error": f"the analysis exceeds its memory budget ({limit / 2**20:.0f} MB)",
-            }
         except Exception as exc:  # noqa: BLE001 - reported in the document, never raised
-            res = {"phase": "NFP", "fixed_point": None, "error": str(exc)}
+            res = _failure(exc, limit)
         try:
             write_frame(out, res)
         except BrokenPipeError:  # the parent has gone (it ended, or dropped this worker):
             os._exit(0)  # no flush at exit into the closed pipe, no message
+
+
+def _out_of_memory(exc: BaseException) -> bool:
+    """Whether ``exc`` is the address-space limit biting: a MemoryError, or a library that
+    could not be mapped or allocated (ENOMEM), which the lazy imports of the analysis meet."""
+    if isinstance(exc, MemoryError):
+        return True
+    if isinstance(exc, OSError) and exc.errno == errno.ENOMEM:
+        return True
+    text = str(exc)
+    return "failed to map segment" in text or "Cannot allocate memory" in text
+
+
+def _failure(exc: Exception, limit: int) -> dict[str, Any]:
+    """The document of an analysis that raised ``exc`` under the memory ``limit`` [bytes]."""
+    if limit > 0 and _out_of_memory(exc):
+        return {
+            "phase": "NFP",
+            "fixed_point": None,
+            "error": f"the analysis exceeds its memory budget ({limit / 2**20:.0f} MB)",
+        }
+    return {"phase": "NFP", "fixed_point": None, "error": str(exc)}
 
 
 if __name__ == "__main__":
