@@ -40,7 +40,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ros_bench_env import REPO, adopt, loopback_env
+from ros_bench_env import REPO, BenchClient, adopt, loopback_env
 
 RATE = 200.0  #: the node's default publish_rate [Hz] (real_time_factor 1)
 MODEL_PARAMS = (
@@ -199,30 +199,22 @@ class Monitor:
     (docs/node.md: call services from an executor that does not drink from the streams)."""
 
     def __init__(self, node_name: str = "/sim_node"):
-        import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import WrenchStamped
         from rcl_interfaces.srv import GetParameters, SetParameters
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-        self.rclpy = rclpy
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx, args=[])
-        self.node = rclpy.create_node("mc_ros_bench_corpus", context=self.ctx)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
+        self.client = BenchClient("mc_ros_bench_corpus")
+        self.node, self.ex = self.client.node, self.client.ex
         self.arrivals: list[float] = []
         self.diag: dict[str, str] = {}
         self.diag_levels: list[tuple[float, int, str]] = []
         self.node_name = node_name
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        self.stream_ctx = rclpy.Context()
-        rclpy.init(context=self.stream_ctx, args=[])
-        self.stream_node = rclpy.create_node("mc_ros_bench_corpus_stream", context=self.stream_ctx)
-        self.stream_ex = SingleThreadedExecutor(context=self.stream_ctx)
-        self.stream_ex.add_node(self.stream_node)
-        self.stream_node.create_subscription(
+        # the stream in a context and thread of its own: calls never wait behind its samples
+        self.stream = BenchClient("mc_ros_bench_corpus_stream")
+        self.stream_ex = self.stream.ex
+        self.stream.node.create_subscription(
             WrenchStamped,
             "/traction",
             lambda _m: self.arrivals.append(time.monotonic()),
@@ -307,12 +299,8 @@ class Monitor:
     def close(self) -> None:
         self._streaming.clear()
         self._stream_thread.join(5)
-        self.stream_ex.shutdown()
-        self.stream_node.destroy_node()
-        self.rclpy.try_shutdown(context=self.stream_ctx)
-        self.ex.shutdown()
-        self.node.destroy_node()
-        self.rclpy.try_shutdown(context=self.ctx)
+        self.stream.close()
+        self.client.close()
 
 
 @dataclass

@@ -267,6 +267,25 @@ class FoxgloveReader(threading.Thread):
             self.bytes += len(chunk)
 
 
+def recording_node_args(ns: str, rate: float, rec_dir: Path, *extra: str) -> list[str]:
+    """sim_node's arguments: namespace ``ns``, ``rate`` [Hz], recording into ``rec_dir``,
+    then ``extra`` ROS arguments."""
+    return [
+        "-m",
+        "mc_ros.ros.node",
+        "--ros-args",
+        "-r",
+        f"__ns:={ns}",
+        "-p",
+        f"publish_rate:={rate}",
+        "-p",
+        "record:=true",
+        "-p",
+        f"record_dir:={rec_dir}",
+        *extra,
+    ]
+
+
 def start(args: list[str], env: dict) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable] + args,
@@ -322,27 +341,12 @@ def run_pair(
         fox_dir = tmp / f"rec_fox_{int(rate)}"
         fox_dir.mkdir()
         fox = start(
-            ["-m", "mc_ros.ros.node", "--ros-args", "-r", "__ns:=/bench_fox"]
-            + ["-p", f"publish_rate:={rate}", "-p", "record:=true", "-p", f"record_dir:={fox_dir}"]
-            + ["-p", "foxglove:=true", "-p", f"foxglove_port:={port}"],
+            recording_node_args(
+                "/bench_fox", rate, fox_dir, "-p", "foxglove:=true", "-p", f"foxglove_port:={port}"
+            ),
             env,
         )
-    node = start(
-        [
-            "-m",
-            "mc_ros.ros.node",
-            "--ros-args",
-            "-r",
-            "__ns:=/bench_node",
-            "-p",
-            f"publish_rate:={rate}",
-            "-p",
-            "record:=true",
-            "-p",
-            f"record_dir:={rec_dir}",
-        ],
-        env,
-    )
+    node = start(recording_node_args("/bench_node", rate, rec_dir), env)
     bare = start(
         [
             str(Path(__file__).resolve()),
@@ -413,22 +417,7 @@ def run_pair(
 def sweep(mon: Monitor, env: dict, tmp: Path, factors, rate: float = 200.0) -> float:
     rec_dir = tmp / "rec_sweep"
     rec_dir.mkdir()
-    node = start(
-        [
-            "-m",
-            "mc_ros.ros.node",
-            "--ros-args",
-            "-r",
-            "__ns:=/bench_sweep",
-            "-p",
-            f"publish_rate:={rate}",
-            "-p",
-            "record:=true",
-            "-p",
-            f"record_dir:={rec_dir}",
-        ],
-        env,
-    )
+    node = start(recording_node_args("/bench_sweep", rate, rec_dir), env)
     name = "/bench_sweep/sim_node"
     best = 0.0
     try:

@@ -34,7 +34,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from ros_bench_env import REPO, adopt, loopback_env
+from ros_bench_env import REPO, BenchClient, adopt, loopback_env
 
 RATE = 200.0
 PERIOD_NS = round(1e9 / RATE)
@@ -94,18 +94,12 @@ class Monitor:
     """rclpy in this process: the traction stamps (raw, decoded here) and /diagnostics."""
 
     def __init__(self):
-        import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import WrenchStamped
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-        self.rclpy = rclpy
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx, args=[])
-        self.node = rclpy.create_node("mc_ros_bench_soak", context=self.ctx)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
+        self.client = BenchClient("mc_ros_bench_soak")
+        self.node, self.ex = self.client.node, self.client.ex
         self.stamps: list[int] = []
         self.diag: dict[str, str] = {}
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -135,9 +129,7 @@ class Monitor:
             self.ex.spin_once(timeout_sec=0.05)
 
     def close(self) -> None:
-        self.ex.shutdown()
-        self.node.destroy_node()
-        self.rclpy.try_shutdown(context=self.ctx)
+        self.client.close()
 
 
 def gaps(stamps: list[int]) -> tuple[int, int]:

@@ -29,6 +29,28 @@ def loopback_env() -> dict[str, str]:
     return env
 
 
+class BenchClient:
+    """A bench's own rclpy node in a context of its own, spun by a single-threaded executor
+    (``rclpy``, ``ctx``, ``node``, ``ex``); :meth:`close` ends all three. Call after
+    :func:`adopt`, so the node uses the bench's discovery settings."""
+
+    def __init__(self, name: str):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.rclpy = rclpy
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx, args=[])
+        self.node = rclpy.create_node(name, context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+
+    def close(self) -> None:
+        self.ex.shutdown()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.ctx)
+
+
 def adopt(env: dict[str, str]) -> None:
     """This process uses ``env``'s discovery settings and imports this repository."""
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")})
